@@ -1,0 +1,309 @@
+"""The parts every modfit task shares: seeding, the active set, action checks.
+
+A task has Gymnasium's shape (``reset`` / ``step``) plus the modular extras of
+``docs/architecture.md`` ("Tasks"): ``modules``, ``shared_actions``,
+``episode_len``, ``metadata``, ``settings``, ``activate`` and the ``info``
+keys ``relevant``, ``given_active``, ``module_rewards`` and ``raw``.
+
+Subclasses implement ``_reset_world(restart)`` (place the world at the
+start of an episode) and ``_transition(actions)`` (one step of the world for
+the checked actions; returns every module's own reward), plus ``_obs()``,
+``_relevant()``, ``_given_active()`` and ``_raw()``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from modfit.agent.spec import ModuleSpec
+from modfit.errors import UserError
+
+
+class TaskSettingError(UserError, ValueError):
+    """A task setting with a value the task cannot use."""
+
+
+class ModularTask:
+    """Base class of the modular tasks.
+
+    Attributes
+    ----------
+    modules : tuple of ModuleSpec
+        Every module the task knows, present in this episode or not.
+    shared_actions : bool
+        True when all modules act through one shared action (``step`` takes
+        an int); False when each module has its own action (``step`` takes an
+        int64 array ``[M]`` with -1 for inactive modules).
+    episode_len : int
+        Steps per episode; ``step`` returns ``truncated=True`` at the
+        ``episode_len``-th step of an episode.
+    gamma : float
+        The task's recommended module discount.
+    feedback : str
+        ``"summed"`` when a learner may see only ``G`` (the chapter's
+        condition), ``"separate"`` when the task gives each module its own
+        reward. ``info["module_rewards"]`` always holds the true rewards, for
+        logging and oracle baselines; a learner in the summed condition must
+        not read it.
+    metadata : dict
+        ``paper``, ``chapter_settings`` (the source's values) and
+        ``modfit_defaults`` (values the source leaves open, chosen by modfit).
+    settings : dict
+        This instance's settings, for the log metadata.
+    np_random : numpy.random.Generator or None
+        The task's only random generator, created by ``reset``.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {
+        "paper": "",
+        "chapter_settings": {},
+        "modfit_defaults": {},
+    }
+    modules: tuple[ModuleSpec, ...]
+    shared_actions: bool
+    episode_len: int
+    gamma: float
+    feedback: str = "summed"
+    settings: dict[str, Any]
+
+    def __init__(self) -> None:
+        self.np_random: np.random.Generator | None = None
+        self._active: np.ndarray | None = None
+        self._t = 0
+        self._episode = -1
+        self._needs_reset = True
+
+    # ------------------------------------------------------------------ info
+    @property
+    def n_modules(self) -> int:
+        """Number of modules ``M``."""
+        return len(self.modules)
+
+    @property
+    def module_names(self) -> tuple[str, ...]:
+        """The modules' names, in order."""
+        return tuple(m.name for m in self.modules)
+
+    @property
+    def active(self) -> np.ndarray:
+        """Bool ``[M]``: the current episode's active set (a copy)."""
+        self._require_reset()
+        assert self._active is not None
+        return self._active.copy()
+
+    @property
+    def t(self) -> int:
+        """Steps taken in the current episode."""
+        return self._t
+
+    # --------------------------------------------------------------- gym API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode.
+
+        Parameters
+        ----------
+        seed : int, optional
+            Seeds the task's generator ``np_random``. Without a seed the
+            generator is kept; the very first reset without a seed draws
+            fresh entropy.
+        options : dict, optional
+            ``{"restart": True}`` restarts the world even without a seed
+            (only matters for tasks that continue across episodes, such as
+            the gridworld). Other keys raise ``ValueError``.
+
+        Returns
+        -------
+        obs : int64 ndarray [M]
+            Every module's state.
+        info : dict
+            ``relevant``, ``given_active``, ``raw``.
+        """
+        options = dict(options or {})
+        restart = bool(options.pop("restart", False))
+        if options:
+            raise ValueError(
+                f"{type(self).__name__}.reset: unknown options {sorted(options)}; "
+                "known: ['restart']"
+            )
+        if seed is not None or self.np_random is None:
+            self.np_random = np.random.default_rng(seed)
+            restart = True
+        if self._episode < 0:
+            restart = True
+        self._reset_world(restart)
+        self._t = 0
+        self._episode += 1
+        self._needs_reset = False
+        given = self._given_active()
+        self._active = (given if given is not None else self._relevant()).copy()
+        info = {
+            "relevant": self._relevant(),
+            "given_active": given,
+            "raw": self._raw(),
+        }
+        return self._obs(), info
+
+    def activate(self, mask: Any) -> None:
+        """Set the episode's active set (after ``reset``, before the first step).
+
+        Parameters
+        ----------
+        mask : array-like of bool [M]
+            True for active modules. Without a call, the active set is
+            ``info["given_active"]`` if the task imposes one, else
+            ``info["relevant"]``.
+        """
+        self._require_reset()
+        if self._t != 0:
+            raise ValueError(
+                f"{type(self).__name__}.activate: the active set is fixed inside an episode; "
+                f"call it after reset() and before the first step (step {self._t} taken)"
+            )
+        m = np.asarray(mask)
+        if m.shape != (self.n_modules,):
+            raise ValueError(
+                f"{type(self).__name__}.activate: expected a bool mask of shape "
+                f"({self.n_modules},), got shape {m.shape}"
+            )
+        if m.dtype != np.bool_:
+            if not np.all((m == 0) | (m == 1)):
+                raise ValueError(f"{type(self).__name__}.activate: mask must be boolean")
+            m = m.astype(bool)
+        self._active = m.copy()
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Take one step.
+
+        Parameters
+        ----------
+        action : int or int64 array [M]
+            Shared actions: one int (an array ``[M]`` whose active entries
+            agree is accepted too). Separate actions: one action per module,
+            -1 for inactive modules.
+
+        Returns
+        -------
+        obs : int64 ndarray [M]
+            Every module's state after the step.
+        reward : float
+            ``G``, the sum of the active modules' own rewards.
+        terminated : bool
+            Always False: no task here has terminal states.
+        truncated : bool
+            True at the episode's ``episode_len``-th step.
+        info : dict
+            ``relevant``, ``given_active``, ``module_rewards`` (float64
+            ``[M]``, every module's own reward, 0 for absent modules), ``raw``.
+        """
+        self._require_reset()
+        checked = self._check_action(action)
+        raw = self._raw()
+        module_rewards = np.asarray(self._transition(checked), dtype=np.float64)
+        assert self._active is not None
+        reward = float(module_rewards[self._active].sum())
+        self._t += 1
+        truncated = self._t >= self.episode_len
+        if truncated:
+            self._needs_reset = True
+        raw.update(self._raw_after())
+        info = {
+            "relevant": self._relevant(),
+            "given_active": self._given_active(),
+            "module_rewards": module_rewards,
+            "raw": raw,
+        }
+        return self._obs(), reward, False, truncated, info
+
+    # --------------------------------------------------------------- helpers
+    def _require_reset(self) -> None:
+        if self._needs_reset or self.np_random is None or self._active is None:
+            raise RuntimeError(
+                f"{type(self).__name__}: call reset() first (at the start and after truncation)"
+            )
+
+    def _check_action(self, action: Any) -> int | np.ndarray:
+        """Return a checked action: an int (shared) or an int64 array [M] (separate)."""
+        assert self._active is not None
+        if self.shared_actions:
+            a = np.asarray(action)
+            if a.ndim == 1 and a.shape[0] == self.n_modules:
+                vals = np.unique(a[self._active])
+                if vals.size != 1:
+                    raise ValueError(
+                        f"{type(self).__name__}.step: shared actions, but the active modules "
+                        f"hold different actions {vals.tolist()}"
+                    )
+                a = vals[0]
+            elif a.ndim != 0:
+                raise ValueError(
+                    f"{type(self).__name__}.step: shared actions take one int, got shape {a.shape}"
+                )
+            if not np.issubdtype(a.dtype, np.integer):
+                raise ValueError(f"{type(self).__name__}.step: action must be an int, got {a!r}")
+            n = self.modules[0].n_actions
+            if not 0 <= int(a) < n:
+                names = ", ".join(self.module_names)
+                raise ValueError(
+                    f"{type(self).__name__}.step: action {int(a)} out of range for the shared "
+                    f"action of modules ({names}): expected 0..{n - 1}"
+                )
+            return int(a)
+        a = np.asarray(action)
+        if a.shape != (self.n_modules,) or not np.issubdtype(a.dtype, np.integer):
+            raise ValueError(
+                f"{type(self).__name__}.step: separate actions take an int array of shape "
+                f"({self.n_modules},) with -1 for inactive modules, got {a!r}"
+            )
+        a = a.astype(np.int64)
+        for i, spec in enumerate(self.modules):
+            lo = 0 if self._active[i] else -1
+            if not lo <= a[i] < spec.n_actions:
+                state = "active" if self._active[i] else "inactive"
+                extra = "" if self._active[i] else " or -1"
+                raise ValueError(
+                    f"{type(self).__name__}.step: action {int(a[i])} out of range for {state} "
+                    f"module {spec.name!r}: expected 0..{spec.n_actions - 1}{extra}"
+                )
+        return a
+
+    # ------------------------------------------------- for subclasses to fill
+    def _reset_world(self, restart: bool) -> None:
+        raise NotImplementedError
+
+    def _transition(self, action: int | np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _obs(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _relevant(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _given_active(self) -> np.ndarray | None:
+        return None
+
+    def _raw(self) -> dict[str, float | int]:
+        """Raw fields read before the step (and at reset)."""
+        return {}
+
+    def _raw_after(self) -> dict[str, float | int]:
+        """Raw fields read after the step's transition."""
+        return {}
+
+
+def check_choice(name: str, value: Any, choices: tuple[Any, ...]) -> None:
+    """Raise ``TaskSettingError`` unless ``value`` is one of ``choices``."""
+    if value not in choices:
+        raise TaskSettingError(f"setting {name}={value!r}: expected one of {list(choices)}")
+
+
+def check_range(name: str, value: float, lo: float, hi: float, *, integer: bool = False) -> None:
+    """Raise ``TaskSettingError`` unless ``lo <= value <= hi`` (and integral if asked)."""
+    if integer and (isinstance(value, bool) or int(value) != value):
+        raise TaskSettingError(f"setting {name}={value!r}: expected an integer")
+    if not lo <= value <= hi:
+        raise TaskSettingError(f"setting {name}={value!r}: expected a value in [{lo}, {hi}]")
