@@ -1,0 +1,365 @@
+"""Compiled step kernels of the modular agent (numba).
+
+One definition of the model serves the simulator and the likelihood: both call
+:func:`action_logprobs` / :func:`act` to score or choose an action and
+:func:`learn_step` to learn from its outcome. The plain-Python reference of every
+function here is in :mod:`modfit.agent.reference`; tests compare them.
+
+Array conventions (see ``docs/architecture.md``): ``Q``, ``R`` (reward estimates
+``rhat``) and ``P`` (their variances) are ``[M, S, A]``; ``C`` is the full
+covariance ``[M*S*A, M*S*A]`` of the Kalman rule (``[1, 1]`` otherwise);
+``pend_s``/``pend_a`` hold each module's transition waiting for its SARSA target
+(-1 when none). ``hp`` is ``AgentConfig.packed()``.
+
+Order of one step (MODEL.md 2-5), the same in simulation and replay:
+
+1. score the action(s) with a softmax over the (summed) Q values, eq. 10;
+2. complete each active module's pending SARSA update with the current state
+   and action as ``(s', a')`` (eqs. 17-18);
+3. credit assignment from the global reward G (eqs. 14-16 or 20), every active
+   module using the same prediction error (a Jacobi step);
+4. the step's own ``(s, a)`` becomes pending; it is completed at once, without
+   a bootstrap term, when the module's discount is 0 or when the episode ends
+   under the terminal rule.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from modfit.agent.config import (
+    HP_ALPHA,
+    HP_BETA,
+    HP_P0,
+    HP_Q,
+    HP_Q0,
+    HP_R0,
+    HP_SIGMA_OBS2,
+    HP_TAU,
+)
+
+CREDIT_FIXED, CREDIT_VARIANCE, CREDIT_NOISE, CREDIT_ORACLE, CREDIT_KALMAN = 0, 1, 2, 3, 4
+
+
+@njit(cache=True)
+def init_state(Q, R, P, C, pend_s, pend_a, hp, credit):
+    """Set every table to its initial value (in place)."""
+    Q[:] = hp[HP_Q0]
+    R[:] = hp[HP_R0]
+    P[:] = hp[HP_P0]
+    C[:] = 0.0
+    if credit == CREDIT_KALMAN:
+        for k in range(C.shape[0]):
+            C[k, k] = hp[HP_P0]
+    pend_s[:] = -1
+    pend_a[:] = -1
+
+
+@njit(cache=True)
+def _log_softmax(logits, n, out):
+    m = logits[0]
+    for a in range(1, n):
+        if logits[a] > m:
+            m = logits[a]
+    z = 0.0
+    for a in range(n):
+        z += np.exp(logits[a] - m)
+    lz = m + np.log(z)
+    for a in range(n):
+        out[a] = logits[a] - lz
+
+
+@njit(cache=True)
+def shared_logprobs(Q, states, active, n_actions, tau, out):
+    """Log-probabilities of the shared actions, eq. 10, into ``out[:n_actions]``."""
+    for a in range(n_actions):
+        out[a] = 0.0
+    for i in range(active.shape[0]):
+        if active[i]:
+            s = states[i]
+            for a in range(n_actions):
+                out[a] += Q[i, s, a]
+    for a in range(n_actions):
+        out[a] /= tau
+    _log_softmax(out, n_actions, out)
+
+
+@njit(cache=True)
+def module_logprobs(Q, i, s, n_actions, tau, out):
+    """Log-probabilities of module ``i``'s own actions (separate action spaces)."""
+    for a in range(n_actions):
+        out[a] = Q[i, s, a] / tau
+    _log_softmax(out, n_actions, out)
+
+
+@njit(cache=True)
+def action_logprob(Q, states, actions, active, n_actions, tau, shared, work):
+    """Log-probability of the step's action(s) under the current values."""
+    if shared:
+        first = -1
+        for i in range(active.shape[0]):
+            if active[i]:
+                first = i
+                break
+        if first < 0:
+            return 0.0
+        shared_logprobs(Q, states, active, n_actions[first], tau, work)
+        return work[actions[first]]
+    total = 0.0
+    for i in range(active.shape[0]):
+        if active[i]:
+            module_logprobs(Q, i, states[i], n_actions[i], tau, work)
+            total += work[actions[i]]
+    return total
+
+
+@njit(cache=True)
+def _sample(logp, n, u):
+    c = 0.0
+    for a in range(n):
+        c += np.exp(logp[a])
+        if u < c:
+            return a
+    return n - 1
+
+
+@njit(cache=True)
+def act(Q, states, active, n_actions, tau, shared, rng, actions_out, work):
+    """Choose the step's action(s) by eq. 10; return their log-probability.
+
+    One ``rng.random()`` draw for a shared action, one per active module (in
+    module order) for separate actions. ``actions_out`` gets -1 for inactive
+    modules and, with shared actions, the same action for every active module.
+    """
+    total = 0.0
+    if shared:
+        first = -1
+        for i in range(active.shape[0]):
+            actions_out[i] = -1
+            if active[i] and first < 0:
+                first = i
+        if first < 0:
+            return 0.0
+        n = n_actions[first]
+        shared_logprobs(Q, states, active, n, tau, work)
+        a = _sample(work, n, rng.random())
+        for i in range(active.shape[0]):
+            if active[i]:
+                actions_out[i] = a
+        return work[a]
+    for i in range(active.shape[0]):
+        actions_out[i] = -1
+        if active[i]:
+            n = n_actions[i]
+            module_logprobs(Q, i, states[i], n, tau, work)
+            a = _sample(work, n, rng.random())
+            actions_out[i] = a
+            total += work[a]
+    return total
+
+
+@njit(cache=True)
+def credit_update(R, P, C, states, actions, active, G, own_r, hp, credit):
+    """Update the active modules' reward estimates from the global reward G."""
+    M, S, A = R.shape
+    beta = hp[HP_BETA]
+    sigma2 = hp[HP_SIGMA_OBS2]
+    qn = hp[HP_Q]
+    if credit == CREDIT_FIXED or credit == CREDIT_VARIANCE:
+        pred = 0.0
+        psum = 0.0
+        for i in range(M):
+            if active[i]:
+                pred += R[i, states[i], actions[i]]
+                psum += P[i, states[i], actions[i]]
+        delta = G - pred
+        for i in range(M):
+            if active[i]:
+                s = states[i]
+                a = actions[i]
+                if credit == CREDIT_FIXED:
+                    R[i, s, a] += beta * delta
+                else:
+                    denom = psum + sigma2
+                    b = P[i, s, a] / denom if denom > 0.0 else 0.0
+                    R[i, s, a] += b * delta
+                    P[i, s, a] = (1.0 - b) * P[i, s, a] + qn
+    elif credit == CREDIT_NOISE:
+        for i in range(M):
+            if active[i]:
+                s = states[i]
+                a = actions[i]
+                R[i, s, a] += beta * (G - R[i, s, a])
+    elif credit == CREDIT_ORACLE:
+        for i in range(M):
+            if active[i]:
+                s = states[i]
+                a = actions[i]
+                R[i, s, a] += beta * (own_r[i] - R[i, s, a])
+    else:
+        _kalman_update(R, C, states, actions, active, G, sigma2, qn)
+
+
+@njit(cache=True)
+def _kalman_update(R, C, states, actions, active, G, sigma2, qn):
+    M, S, A = R.shape
+    r = R.reshape(-1)
+    n = r.shape[0]
+    idx = np.empty(M, dtype=np.int64)
+    m = 0
+    for i in range(M):
+        if active[i]:
+            idx[m] = (i * S + states[i]) * A + actions[i]
+            m += 1
+    pred = 0.0
+    for j in range(m):
+        pred += r[idx[j]]
+    ph = np.zeros(n)
+    for j in range(m):
+        col = idx[j]
+        for k in range(n):
+            ph[k] += C[k, col]
+    s_innov = sigma2
+    for j in range(m):
+        s_innov += ph[idx[j]]
+    if s_innov <= 0.0:
+        return
+    y = G - pred
+    for k in range(n):
+        gain = ph[k] / s_innov
+        r[k] += gain * y
+    for k in range(n):
+        gk = ph[k] / s_innov
+        if gk != 0.0:
+            for l in range(n):
+                C[k, l] -= gk * ph[l]
+    for j in range(m):
+        C[idx[j], idx[j]] += qn
+
+
+@njit(cache=True)
+def learn_step(
+    Q, R, P, C, pend_s, pend_a, states, actions, active, G, own_r, hp, gamma, credit,
+    last_step, terminal,
+):
+    """Learn from one step's outcome: pending SARSA, credit assignment, new pending."""
+    alpha = hp[HP_ALPHA]
+    M = active.shape[0]
+    for i in range(M):
+        if active[i] and pend_s[i] >= 0:
+            ps = pend_s[i]
+            pa = pend_a[i]
+            target = R[i, ps, pa] + gamma[i] * Q[i, states[i], actions[i]]
+            Q[i, ps, pa] += alpha * (target - Q[i, ps, pa])
+            pend_s[i] = -1
+            pend_a[i] = -1
+    credit_update(R, P, C, states, actions, active, G, own_r, hp, credit)
+    for i in range(M):
+        if active[i]:
+            s = states[i]
+            a = actions[i]
+            if gamma[i] == 0.0 or (last_step and terminal):
+                Q[i, s, a] += alpha * (R[i, s, a] - Q[i, s, a])
+            else:
+                pend_s[i] = s
+                pend_a[i] = a
+
+
+@njit(cache=True)
+def schedule_softmax(V, n_choose, temp, rng, out):
+    """Choose ``n_choose`` modules without replacement by softmax over ``V / temp``.
+
+    Eq. 13, sampled sequentially: one ``rng.random()`` draw per chosen module.
+    """
+    M = V.shape[0]
+    for i in range(M):
+        out[i] = False
+    weights = np.empty(M)
+    for _ in range(min(n_choose, M)):
+        m = -np.inf
+        for i in range(M):
+            if not out[i] and V[i] / temp > m:
+                m = V[i] / temp
+        total = 0.0
+        for i in range(M):
+            weights[i] = 0.0 if out[i] else np.exp(V[i] / temp - m)
+            total += weights[i]
+        u = rng.random() * total
+        c = 0.0
+        pick = -1
+        for i in range(M):
+            if not out[i]:
+                pick = i
+                c += weights[i]
+                if u < c:
+                    break
+        out[pick] = True
+
+
+@njit(cache=True)
+def initial_values(Q, states, n_actions):
+    """V_i(s_i) = max_a Q_i(s_i, a) for every module (the scheduler's input)."""
+    M = states.shape[0]
+    V = np.empty(M)
+    for i in range(M):
+        s = states[i]
+        best = Q[i, s, 0]
+        for a in range(1, n_actions[i]):
+            if Q[i, s, a] > best:
+                best = Q[i, s, a]
+        V[i] = best
+    return V
+
+
+@njit(cache=True)
+def replay_loglik(
+    hp, gamma, credit, terminal, reset_each, shared, n_actions, S, A, kalman_n,
+    episode, active, states, actions, reward, own_r, logp_out,
+):
+    """Log-likelihood of one subject's actions, replaying the agent's learning.
+
+    The agent learns along the observed states, actions and rewards; each
+    step's action log-probability is written to ``logp_out`` and summed.
+    """
+    T, M = active.shape
+    Q = np.empty((M, S, A))
+    R = np.empty((M, S, A))
+    P = np.empty((M, S, A))
+    C = np.empty((kalman_n, kalman_n))
+    pend_s = np.empty(M, dtype=np.int64)
+    pend_a = np.empty(M, dtype=np.int64)
+    work = np.empty(A)
+    init_state(Q, R, P, C, pend_s, pend_a, hp, credit)
+    total = 0.0
+    for t in range(T):
+        if t > 0 and reset_each and episode[t] != episode[t - 1]:
+            init_state(Q, R, P, C, pend_s, pend_a, hp, credit)
+        last = t == T - 1 or episode[t + 1] != episode[t]
+        lp = action_logprob(
+            Q, states[t], actions[t], active[t], n_actions, hp[HP_TAU], shared, work
+        )
+        logp_out[t] = lp
+        total += lp
+        learn_step(
+            Q, R, P, C, pend_s, pend_a, states[t], actions[t], active[t], reward[t], own_r[t],
+            hp, gamma, credit, last, terminal,
+        )
+    return total
+
+
+@njit(cache=True, parallel=True)
+def replay_loglik_batch(
+    HP, GAMMA, credit, terminal, reset_each, shared, n_actions, S, A, kalman_n,
+    episode, active, states, actions, reward, own_r,
+):
+    """:func:`replay_loglik` for K parameter rows at once (parallel over rows)."""
+    K = HP.shape[0]
+    out = np.empty(K)
+    for k in prange(K):
+        logp = np.empty(episode.shape[0])
+        out[k] = replay_loglik(
+            HP[k], GAMMA[k], credit, terminal, reset_each, shared, n_actions, S, A, kalman_n,
+            episode, active, states, actions, reward, own_r, logp,
+        )
+    return out

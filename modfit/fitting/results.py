@@ -1,0 +1,523 @@
+"""Fit results: one :class:`SubjectFit` per subject, gathered in a :class:`FitResult`.
+
+``FitResult`` reads like a fitted scikit-learn estimator or a statsmodels
+results object: fitted values end in ``_`` (``params_``, ``bse_``,
+``loglik_``, ``aic_``, ``bic_``, ``lme_``), ``summary()`` prints a table and
+``to_csv`` / ``from_csv`` save and load it (CSV plus a JSON sidecar).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["SubjectFit", "FitResult"]
+
+FORMAT = "modfit.fitresult/1"
+
+
+@dataclass
+class SubjectFit:
+    """The fit of one model to one subject.
+
+    Attributes
+    ----------
+    subject : str
+        Subject identifier.
+    model : str
+        Model name.
+    method : str
+        ``"mle"``, ``"map"`` or ``"hierarchical"``.
+    params : dict
+        Every model parameter on the natural scale (free ones estimated,
+        the others at their fixed or default value).
+    se : dict
+        Standard errors of the free parameters on the natural scale (delta
+        method from the Laplace covariance); NaN where unavailable.
+    loglik : float
+        Log-likelihood at the estimate.
+    logpost : float
+        The maximised objective: ``loglik`` for MLE; ``loglik + log p(z)`` for
+        MAP and hierarchical fits, with the prior density taken on the
+        transformed scale (natural-scale prior times the Jacobian, or the
+        group Gaussian).
+    n_obs : int
+        Number of observations (BIC's ``n``).
+    k : int
+        Number of free parameters.
+    aic, bic : float
+        ``2k - 2 loglik`` and ``k ln(n_obs) - 2 loglik``.
+    lme : float
+        Laplace log model evidence (see ``docs/fitting.md``); NaN when the
+        Hessian is not positive definite.
+    converged : bool
+        The best start's optimiser reported success and its value is finite.
+    at_bound : bool
+        A free parameter lies within 1e-6 (relative) of a bound.
+    n_starts : int
+        Starts run.
+    n_starts_at_best : int
+        Starts that ended within 0.01 of the best ``logpost``.
+    optima_range : tuple of float
+        ``(worst, best)`` final ``logpost`` over starts that ended finite.
+    hessian : ndarray or None
+        Hessian of ``-logpost`` in the transformed space, ``(k, k)``.
+    hessian_pd : bool
+        Whether ``hessian`` is positive definite.
+    error : str or None
+        Why the fit failed (every start failed); ``None`` for a fit.
+    condition : str or None
+        Optional label (a condition or session) carried into tables.
+    message : str
+        The optimiser's message for the best start.
+    free : tuple of str
+        Names of the free parameters.
+    bound_params : tuple of str
+        Free parameters at a bound.
+    z : ndarray or None
+        Estimate of the free parameters in the transformed space.
+    cov_z : ndarray or None
+        Laplace posterior covariance in the transformed space.
+    """
+
+    subject: str
+    model: str
+    method: str
+    params: dict[str, float]
+    se: dict[str, float]
+    loglik: float
+    logpost: float
+    n_obs: int
+    k: int
+    aic: float
+    bic: float
+    lme: float
+    converged: bool
+    at_bound: bool
+    n_starts: int
+    n_starts_at_best: int = 0
+    optima_range: tuple[float, float] = (math.nan, math.nan)
+    hessian: np.ndarray | None = None
+    hessian_pd: bool = False
+    error: str | None = None
+    condition: str | None = None
+    message: str = ""
+    free: tuple[str, ...] = ()
+    bound_params: tuple[str, ...] = ()
+    z: np.ndarray | None = field(default=None, repr=False)
+    cov_z: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def ok(self) -> bool:
+        """True when the fit did not fail outright."""
+        return self.error is None
+
+    @classmethod
+    def failed(
+        cls,
+        subject: str,
+        model: str,
+        method: str,
+        names: Sequence[str],
+        free: Sequence[str],
+        message: str,
+        *,
+        n_obs: int = 0,
+        n_starts: int = 0,
+        condition: str | None = None,
+    ) -> SubjectFit:
+        """A SubjectFit that records a failure (every value NaN)."""
+        nan = math.nan
+        return cls(
+            subject=str(subject), model=model, method=method,
+            params={n: nan for n in names}, se={n: nan for n in free},
+            loglik=nan, logpost=nan, n_obs=int(n_obs), k=len(free), aic=nan, bic=nan,
+            lme=nan, converged=False, at_bound=False, n_starts=n_starts,
+            error=message, condition=condition, message=message, free=tuple(free),
+        )
+
+
+def _versions() -> dict[str, str]:
+    import scipy
+
+    import modfit
+
+    return {
+        "modfit": modfit.__version__,
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "pandas": pd.__version__,
+        "python": platform.python_version(),
+    }
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and ``os.replace``."""
+    try:  # the shared helper, when the formats layer provides one
+        from modfit.formats.atomic import atomic_write  # type: ignore[import-not-found]
+    except ImportError:
+        atomic_write = None
+    if atomic_write is not None:
+        try:
+            with atomic_write(path, "w") as fh:  # pragma: no cover - depends on formats/
+                fh.write(text)
+            return
+        except TypeError:  # pragma: no cover - a different signature
+            pass
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.floating | float):
+        v = float(obj)
+        return v if math.isfinite(v) else str(v)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if obj is None or isinstance(obj, str | int | bool):
+        return obj
+    return str(obj)
+
+
+class FitResult:
+    """Fits of one model to a set of subjects.
+
+    Parameters
+    ----------
+    fits : list of SubjectFit
+        One per subject, failed ones included (they have ``error`` set).
+    model : str
+        Model name.
+    method : str
+        ``"mle"``, ``"map"`` or ``"hierarchical"``.
+    names : sequence of str
+        All parameter names of the model, in declared order.
+    free : sequence of str
+        The free parameters.
+    settings : dict, optional
+        The fit's settings (seed, starts, priors, fixed values, ...).
+    group : dict, optional
+        Group-level results of a hierarchical fit (see
+        :func:`modfit.fitting.hierarchical.fit_hierarchical`).
+
+    Attributes
+    ----------
+    params_ : DataFrame
+        Subjects (fitted ones) by parameters, natural scale.
+    bse_ : DataFrame
+        Standard errors of the free parameters.
+    loglik_, logpost_, aic_, bic_, lme_ : Series
+        Per fitted subject.
+    subjects_ : DataFrame
+        One row per subject (failed ones too): ``subject, model, <params>,
+        se_<free params>, loglik, n_obs, k, aic, bic, lme, converged,
+        at_bound, n_starts`` and then ``method, logpost, n_starts_at_best,
+        optima_min, optima_max, hessian_pd, bound_params, condition, error``.
+    failed_ : dict
+        Subject -> message, for subjects whose fit failed.
+    settings_ : dict
+    group_ : DataFrame or None
+        Hierarchical fits: per parameter ``mu_z, sd_z`` (transformed space)
+        and ``mean, sd, median`` (natural scale) of the group distribution.
+    group_cov_z_ : ndarray or None
+        Group covariance in the transformed space.
+    n_iter_ : int or None
+        EM iterations of a hierarchical fit.
+    group_converged_ : bool or None
+    history_ : list of float
+        Total log posterior after each EM iteration.
+    """
+
+    def __init__(
+        self,
+        fits: Sequence[SubjectFit],
+        *,
+        model: str,
+        method: str,
+        names: Sequence[str],
+        free: Sequence[str],
+        settings: dict | None = None,
+        group: dict | None = None,
+    ) -> None:
+        self.fits = list(fits)
+        self.model = model
+        self.method = method
+        self.names = tuple(names)
+        self.free = tuple(free)
+        self.settings_ = dict(settings or {})
+        group = dict(group or {})
+        self.group_: pd.DataFrame | None = group.get("table")
+        cov = group.get("cov_z")
+        self.group_cov_z_ = None if cov is None else np.asarray(cov, dtype=float)
+        self.n_iter_: int | None = group.get("n_iter")
+        self.group_converged_: bool | None = group.get("converged")
+        self.history_: list[float] = list(group.get("history", []))
+        self._build()
+
+    # -- tables ---------------------------------------------------------------
+    def _build(self) -> None:
+        rows = []
+        for f in self.fits:
+            row: dict[str, Any] = {"subject": str(f.subject), "model": f.model}
+            row.update({n: f.params.get(n, math.nan) for n in self.names})
+            row.update({f"se_{n}": f.se.get(n, math.nan) for n in self.free})
+            row.update(
+                loglik=f.loglik, n_obs=f.n_obs, k=f.k, aic=f.aic, bic=f.bic, lme=f.lme,
+                converged=bool(f.converged), at_bound=bool(f.at_bound), n_starts=f.n_starts,
+                method=f.method, logpost=f.logpost, n_starts_at_best=f.n_starts_at_best,
+                optima_min=f.optima_range[0], optima_max=f.optima_range[1],
+                hessian_pd=bool(f.hessian_pd), bound_params=" ".join(f.bound_params),
+                condition=f.condition, error=f.error,
+            )
+            rows.append(row)
+        cols = (
+            ["subject", "model", *self.names, *(f"se_{n}" for n in self.free)]
+            + ["loglik", "n_obs", "k", "aic", "bic", "lme", "converged", "at_bound", "n_starts"]
+            + ["method", "logpost", "n_starts_at_best", "optima_min", "optima_max",
+               "hessian_pd", "bound_params", "condition", "error"]
+        )
+        self.subjects_ = pd.DataFrame(rows, columns=cols)
+        ok = self.subjects_[self.subjects_["error"].isna()].set_index("subject")
+        ok.index.name = "subject"
+        self.params_ = ok[list(self.names)].astype(float)
+        self.bse_ = ok[[f"se_{n}" for n in self.free]].astype(float)
+        self.bse_.columns = list(self.free)
+        for name in ("loglik", "logpost", "aic", "bic", "lme"):
+            s = ok[name].astype(float)
+            s.name = name
+            setattr(self, f"{name}_", s)
+        self.failed_ = {str(f.subject): str(f.error) for f in self.fits if f.error is not None}
+
+    @property
+    def n_subjects(self) -> int:
+        """Subjects in the result, failed ones included."""
+        return len(self.fits)
+
+    def __repr__(self) -> str:
+        return (
+            f"FitResult(model={self.model!r}, method={self.method!r}, "
+            f"subjects={self.n_subjects}, failed={len(self.failed_)})"
+        )
+
+    def __getitem__(self, subject: str) -> SubjectFit:
+        for f in self.fits:
+            if str(f.subject) == str(subject):
+                return f
+        raise KeyError(subject)
+
+    # -- summary --------------------------------------------------------------
+    def summary(self) -> str:
+        """A readable text table of the fit.
+
+        Returns
+        -------
+        str
+            Model, method, subjects, per-parameter mean/SD/median across
+            subjects, convergence and bound counts, summed LL/AIC/BIC/LME and
+            every flagged subject (failed, not converged, at a bound,
+            non-positive-definite Hessian).
+        """
+        df = self.subjects_
+        ok = df[df["error"].isna()]
+        n_ok = len(ok)
+        width = 72
+        lines = [
+            f"modfit fit: model {self.model!r}, method {self.method}".ljust(width),
+            f"subjects: {self.n_subjects} ({n_ok} fitted, {len(self.failed_)} failed)"
+            f"    free: {', '.join(self.free)}",
+        ]
+        fixed = {n: v for n, v in self.settings_.get("fixed", {}).items()}
+        if fixed:
+            lines.append("fixed: " + ", ".join(f"{n}={v:g}" for n, v in fixed.items()))
+        lines.append("=" * width)
+        lines.append(
+            f"{'parameter':<16}{'mean':>12}{'sd':>12}{'median':>12}{'mean se':>12}{'at bound':>8}"
+        )
+        lines.append("-" * width)
+        bounds = [s.split() for s in ok["bound_params"].fillna("")]
+        for n in self.free:
+            v = ok[n].astype(float)
+            se = ok[f"se_{n}"].astype(float)
+            nb = sum(n in b for b in bounds)
+            lines.append(
+                f"{n:<16}{v.mean():>12.4g}{v.std(ddof=1) if n_ok > 1 else math.nan:>12.4g}"
+                f"{v.median():>12.4g}{se.mean():>12.4g}{nb:>8d}"
+            )
+        if self.group_ is not None:
+            lines.append("-" * width)
+            lines.append(
+                f"{'group':<16}{'mean':>12}{'sd':>12}{'median':>12}{'mu_z':>12}{'sd_z':>8}"
+            )
+            for n, r in self.group_.iterrows():
+                lines.append(
+                    f"{n:<16}{r['mean']:>12.4g}{r['sd']:>12.4g}{r['median']:>12.4g}"
+                    f"{r['mu_z']:>12.4g}{r['sd_z']:>8.3g}"
+                )
+            state = "converged" if self.group_converged_ else "NOT converged"
+            lines.append(f"EM: {self.n_iter_} iterations, {state}")
+        lines.append("-" * width)
+        n_conv = int(ok["converged"].sum())
+        n_bound = int(ok["at_bound"].sum())
+        n_npd = int((~ok["hessian_pd"].astype(bool)).sum())
+        lines.append(
+            f"converged: {n_conv}/{n_ok}    at a bound: {n_bound}    "
+            f"Hessian not positive definite: {n_npd}"
+        )
+
+        def tot(col: str) -> str:
+            v = ok[col].astype(float)
+            s = f"{v.sum():.2f}"
+            return s + (f" ({int(v.isna().sum())} NaN)" if v.isna().any() else "")
+
+        lines.append(f"sum loglik: {tot('loglik')}    sum AIC: {tot('aic')}    sum BIC: {tot('bic')}")
+        lines.append(f"sum LME: {tot('lme')}")
+        flagged = []
+        for _, r in df.iterrows():
+            why = []
+            if r["error"] is not None and not (isinstance(r["error"], float)):
+                why.append(f"failed: {r['error']}")
+            else:
+                if not r["converged"]:
+                    why.append("not converged")
+                if r["at_bound"]:
+                    why.append(f"at bound ({r['bound_params']})")
+                if not r["hessian_pd"]:
+                    why.append("Hessian not positive definite")
+                if r["n_starts"] > 1 and r["n_starts_at_best"] < 2:
+                    why.append(f"only {r['n_starts_at_best']} of {r['n_starts']} starts at best")
+            if why:
+                flagged.append(f"  {r['subject']}: {'; '.join(why)}")
+        if flagged:
+            lines.append("flagged subjects:")
+            lines.extend(flagged)
+        lines.append("=" * width)
+        return "\n".join(lines)
+
+    # -- files ----------------------------------------------------------------
+    def to_csv(self, path: str | os.PathLike, sidecar: bool = True) -> Path:
+        """Write ``subjects_`` to ``path`` (atomically) and a JSON sidecar ``<path>.json``.
+
+        The sidecar holds the model, method, parameter names, settings
+        (seeds included), failures, group results and the versions of
+        modfit, numpy, scipy and pandas. Hessians are not saved.
+
+        Returns
+        -------
+        Path
+            The CSV path.
+        """
+        path = Path(path)
+        _atomic_write_text(path, self.subjects_.to_csv(index=False))
+        if sidecar:
+            meta = {
+                "format": FORMAT,
+                "model": self.model,
+                "method": self.method,
+                "names": list(self.names),
+                "free": list(self.free),
+                "settings": self.settings_,
+                "failed": self.failed_,
+                "versions": _versions(),
+                "group": None
+                if self.group_ is None
+                else {
+                    "table": self.group_.reset_index().to_dict(orient="list"),
+                    "cov_z": self.group_cov_z_,
+                    "n_iter": self.n_iter_,
+                    "converged": self.group_converged_,
+                    "history": self.history_,
+                },
+            }
+            _atomic_write_text(
+                Path(str(path) + ".json"), json.dumps(_jsonable(meta), indent=2) + "\n"
+            )
+        return path
+
+    @classmethod
+    def from_csv(cls, path: str | os.PathLike) -> FitResult:
+        """Read a result written by :meth:`to_csv` (the sidecar is used when present)."""
+        path = Path(path)
+        df = pd.read_csv(path, dtype={"subject": str, "condition": str, "error": str,
+                                      "bound_params": str})
+        side = Path(str(path) + ".json")
+        meta: dict[str, Any] = json.loads(side.read_text()) if side.exists() else {}
+        fixed_cols = {"subject", "model", "loglik", "n_obs", "k", "aic", "bic", "lme",
+                      "converged", "at_bound", "n_starts", "method", "logpost",
+                      "n_starts_at_best", "optima_min", "optima_max", "hessian_pd",
+                      "bound_params", "condition", "error"}
+        if "names" in meta:
+            names, free = meta["names"], meta["free"]
+        else:
+            free = [c[3:] for c in df.columns if c.startswith("se_")]
+            names = [c for c in df.columns if c not in fixed_cols and not c.startswith("se_")]
+
+        def s(v: Any) -> str | None:
+            return None if v is None or (isinstance(v, float) and math.isnan(v)) else str(v)
+
+        fits = []
+        for _, r in df.iterrows():
+            bp = s(r.get("bound_params"))
+            fits.append(
+                SubjectFit(
+                    subject=str(r["subject"]), model=str(r["model"]),
+                    method=str(r.get("method", meta.get("method", ""))),
+                    params={n: float(r[n]) for n in names},
+                    se={n: float(r[f"se_{n}"]) for n in free},
+                    loglik=float(r["loglik"]), logpost=float(r.get("logpost", math.nan)),
+                    n_obs=int(r["n_obs"]), k=int(r["k"]), aic=float(r["aic"]),
+                    bic=float(r["bic"]), lme=float(r["lme"]),
+                    converged=bool(r["converged"]), at_bound=bool(r["at_bound"]),
+                    n_starts=int(r["n_starts"]),
+                    n_starts_at_best=int(r.get("n_starts_at_best", 0)),
+                    optima_range=(float(r.get("optima_min", math.nan)),
+                                  float(r.get("optima_max", math.nan))),
+                    hessian_pd=bool(r.get("hessian_pd", False)),
+                    error=s(r.get("error")), condition=s(r.get("condition")),
+                    free=tuple(free), bound_params=tuple(bp.split()) if bp else (),
+                )
+            )
+        group = None
+        g = meta.get("group")
+        if g:
+            table = pd.DataFrame(g["table"]).set_index("parameter")
+            group = {
+                "table": table.astype(float),
+                "cov_z": np.array(g["cov_z"], dtype=float),
+                "n_iter": g["n_iter"],
+                "converged": g["converged"],
+                "history": [float(h) for h in g["history"]],
+            }
+        model = meta.get("model", str(df["model"].iloc[0]) if len(df) else "")
+        method = meta.get("method", str(df["method"].iloc[0]) if len(df) else "")
+        return cls(fits, model=model, method=method, names=names, free=free,
+                   settings=meta.get("settings", {}), group=group)

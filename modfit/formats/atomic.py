@@ -1,0 +1,68 @@
+"""Write a file all at once or not at all."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator
+from typing import IO, Any
+
+
+@contextlib.contextmanager
+def atomic_write(path: str | os.PathLike, mode: str = "w", **open_kwargs: Any) -> Iterator[IO]:
+    """Open a temporary file beside ``path`` and move it onto ``path`` on success.
+
+    The data goes to a temporary file in the same folder; when the ``with``
+    block ends without an exception it is flushed, fsync'ed and moved onto
+    ``path`` with :func:`os.replace` (atomic on POSIX and Windows). If the
+    block raises, the temporary file is removed and an existing file at
+    ``path`` is left untouched.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to write.
+    mode : str, default "w"
+        ``"w"`` (text) or ``"wb"`` (binary).
+    **open_kwargs
+        Passed to :func:`open` (e.g. ``encoding``, ``newline``). Text mode
+        defaults to UTF-8 and ``newline=""``, so what is written is what
+        ends up in the file.
+
+    Yields
+    ------
+    file object
+        The open temporary file.
+
+    Examples
+    --------
+    >>> with atomic_write("out.csv") as f:  # doctest: +SKIP
+    ...     f.write("a,b\\n")
+    """
+    if mode not in ("w", "wb"):
+        raise ValueError(f"atomic_write: mode must be 'w' or 'wb', got {mode!r}")
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    if "b" not in mode:
+        open_kwargs.setdefault("encoding", "utf-8")
+        open_kwargs.setdefault("newline", "")
+    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, mode, **open_kwargs) as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        if os.path.exists(path):
+            # keep the permissions of the file being replaced
+            with contextlib.suppress(OSError):
+                os.chmod(tmp, os.stat(path).st_mode & 0o7777)
+        else:
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.remove(tmp)
+        raise

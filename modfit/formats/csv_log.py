@@ -1,0 +1,163 @@
+"""The canonical CSV file: two ``#`` header lines, then one row per step.
+
+::
+
+    # modfit-log 1
+    # {"task": "bandit", "modules": [{"name": "arm", ...}], ...}
+    subject,episode,step,active,action,state_arm,reward
+    s01,0,0,arm,1,0,1.0
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import re
+
+import numpy as np
+import pandas as pd
+
+from modfit.errors import LogFormatError
+from modfit.formats.atomic import atomic_write
+from modfit.formats.log import BehaviourLog, LogMeta
+from modfit.formats.validate import STR_DTYPE, is_info
+
+MAGIC = "# modfit-log"
+VERSION = 1
+FIRST_DATA_LINE = 4  # line 1 magic, line 2 metadata, line 3 header
+
+_INT_RE = re.compile(r"^[+-]?\d+$")
+
+
+def infer_text_column(s: pd.Series) -> pd.Series:
+    """Type a column of text cells: integers, else numbers, else text.
+
+    Parameters
+    ----------
+    s : pandas.Series
+        Strings, NaN where the cell was empty.
+
+    Returns
+    -------
+    pandas.Series
+        int64 (Int64 if some cells are empty) when every value is an integer
+        literal, float64 when every value is a number, strings otherwise.
+    """
+    miss = s.isna().to_numpy()
+    present = s[~miss]
+    if len(present) == 0:
+        return pd.Series(np.nan, index=s.index, dtype="float64")
+    num = pd.to_numeric(present, errors="coerce")
+    if num.isna().any():
+        return s.astype(STR_DTYPE)
+    if present.str.match(_INT_RE).all():
+        ints = pd.to_numeric(s, errors="coerce")
+        return ints.astype("Int64") if miss.any() else ints.astype("int64")
+    return pd.to_numeric(s, errors="coerce").astype("float64")
+
+
+def _read_header(f, path: str) -> LogMeta:
+    first = f.readline()
+    if not first.startswith(MAGIC):
+        raise LogFormatError(
+            path,
+            f"not a modfit log: expected the first line {MAGIC} {VERSION!s}, "
+            f"found {first.rstrip()[:60]!r}",
+            row=1,
+        )
+    version = first[len(MAGIC) :].strip()
+    if version != str(VERSION):
+        raise LogFormatError(
+            path,
+            f"modfit-log version {version!r}: this modfit reads version {VERSION}",
+            row=1,
+        )
+    second = f.readline()
+    if not second.startswith("# "):
+        raise LogFormatError(path, "expected '# ' and the log metadata as one line of JSON", row=2)
+    try:
+        data = json.loads(second[2:])
+    except json.JSONDecodeError as exc:
+        raise LogFormatError(path, f"log metadata is not valid JSON: {exc}", row=2) from None
+    return LogMeta.from_json_dict(data, path=path, row=2)
+
+
+def read_csv_log(path: str | os.PathLike) -> BehaviourLog:
+    """Read a canonical CSV behaviour log.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+
+    Returns
+    -------
+    BehaviourLog
+
+    Raises
+    ------
+    modfit.errors.LogFormatError
+        If the file does not follow ``docs/log-format.md`` (the message
+        names the line and column).
+    """
+    path = os.fspath(path)
+    with open(path, encoding="utf-8", newline="") as f:
+        meta = _read_header(f, path)
+        rest = f.read()
+    header = next(csv.reader(io.StringIO(rest)), None)
+    if not header:
+        raise LogFormatError(path, "expected a CSV header line after the metadata", row=3)
+    try:
+        df = pd.read_csv(
+            io.StringIO(rest),
+            dtype=dict.fromkeys(header, str),
+            keep_default_na=False,
+            na_values=[""],
+            skip_blank_lines=True,
+        )
+    except (ValueError, pd.errors.ParserError) as exc:
+        raise LogFormatError(path, f"not a valid CSV table: {exc}") from None
+    for name in df.columns:
+        if is_info(name):
+            df[name] = infer_text_column(df[name])
+    return BehaviourLog(
+        df, meta, path=path, _row_offset=FIRST_DATA_LINE, _unit="line", _header_row=3
+    )
+
+
+def _format_column(s: pd.Series) -> pd.Series:
+    """Text of a column as it goes into the file (floats in shortest round-trip form)."""
+    if pd.api.types.is_float_dtype(s.dtype):
+        vals = s.to_numpy(dtype=np.float64, na_value=np.nan)
+        text = np.array([repr(v) for v in vals.tolist()], dtype=object)
+        text[np.isnan(vals)] = None
+        return pd.Series(text, index=s.index, dtype=object)
+    return s
+
+
+def log_to_csv_text(log: BehaviourLog) -> str:
+    """The canonical CSV text of a log (what :func:`write_csv_log` writes)."""
+    buf = io.StringIO()
+    buf.write(f"{MAGIC} {VERSION}\n")
+    buf.write("# " + json.dumps(log.meta.to_json_dict(), ensure_ascii=False, allow_nan=True))
+    buf.write("\n")
+    frame = pd.DataFrame({c: _format_column(log.steps[c]) for c in log.steps.columns})
+    frame.to_csv(buf, index=False, na_rep="", lineterminator="\n")
+    return buf.getvalue()
+
+
+def write_csv_log(log: BehaviourLog, path: str | os.PathLike) -> None:
+    """Write a log as canonical CSV, atomically.
+
+    Parameters
+    ----------
+    log : BehaviourLog
+        The log.
+    path : str or os.PathLike
+        Destination; replaced only once the whole file is written.
+    """
+    text = log_to_csv_text(log)
+    with atomic_write(path, "w") as f:
+        f.write(text)

@@ -1,0 +1,1 @@
+"""modfit.likelihood"""
