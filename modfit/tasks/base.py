@@ -246,7 +246,7 @@ class ModularTask:
                 raise ValueError(f"{type(self).__name__}.step: action must be an int, got {a!r}")
             n = self.modules[0].n_actions
             if not 0 <= int(a) < n:
-                names = ", ".join(self.module_names)
+                names = ", ".join(repr(n) for n in self.module_names)
                 raise ValueError(
                     f"{type(self).__name__}.step: action {int(a)} out of range for the shared "
                     f"action of modules ({names}): expected 0..{n - 1}"

@@ -25,7 +25,7 @@ import numba
 import numpy as np
 
 from modfit.agent.spec import ModuleSpec
-from modfit.tasks.base import ModularTask, check_range
+from modfit.tasks.base import ModularTask, TaskSettingError, check_range
 
 SIZE = 5
 N_CELLS = SIZE * SIZE
@@ -156,7 +156,12 @@ class GridworldTask(ModularTask):
         check_range("n_agents", n_agents, 1, 10_000, integer=True)
         check_range("episode_len", episode_len, 1, 10**9, integer=True)
         check_range("min_active", min_active, 0, n_agents, integer=True)
-        check_range("max_active", max_active, min_active, n_agents, integer=True)
+        check_range("max_active", max_active, 0, n_agents, integer=True)
+        if max_active < min_active:
+            raise TaskSettingError(
+                f"settings min_active={min_active}, max_active={max_active}: "
+                "expected min_active <= max_active"
+            )
         check_range("gamma", gamma, 0.0, 0.999999)
         self.n_agents = int(n_agents)
         self.episode_len = int(episode_len)
