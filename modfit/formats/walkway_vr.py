@@ -1,0 +1,396 @@
+"""Reader of the human walkway VR trajectories (Zhang et al. 2018).
+
+The files (``subjSS/SS_TRIAL_TASK.data``, one line per sample,
+``t # x,z,heading # targets # obstacles # waypoints # elevator``) are
+described in the data folder's README. :func:`read_walkway_vr` turns them
+into a :class:`modfit.formats.BehaviourLog` with one episode per trial and
+one step per sample that has a next sample; ``docs/walkway.md`` lists the
+columns.
+
+Conventions
+-----------
+Positions stay the files' ``(x, z)``. The files' heading is clockwise from
+``+z`` (Unity); it is converted to modfit's convention (counter-clockwise
+from ``+x``, :mod:`modfit.tasks.walkway_geometry`): ``heading = 90 - vr``.
+The movement direction of step ``t`` is the direction of the displacement
+from sample ``t`` to ``t + 1``. Module angles and the action are relative to
+the *previous* movement direction (``t - 1 -> t``), or to the heading at a
+trial's first step, where there is none.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from modfit.agent.spec import ModuleSpec
+from modfit.errors import LogFormatError
+from modfit.tasks.walkway import OBSTACLE_RADIUS, PATH_WIDTH, TARGET_RADIUS
+from modfit.tasks.walkway_geometry import (
+    FOV_HALF_DEG,
+    N_STATES,
+    PATH_ANGLE_HALF_DEG,
+    nearest_object_kernel,
+    nearest_path_kernel,
+    state_index_scalar,
+    wrap_deg,
+)
+
+__all__ = [
+    "CANDIDATE_TURNS_DEG",
+    "CONDITIONS",
+    "MODULES",
+    "PATH_LOOKAHEAD",
+    "read_walkway_vr",
+    "turn_to_action",
+    "walkway_vr_frame",
+]
+
+MODULES = ("target", "obstacle", "path")
+CANDIDATE_TURNS_DEG = np.arange(-7, 9) * 22.5
+"""The 16 candidate turns, -157.5 .. 180 degrees at 22.5 degree steps (action 0..15)."""
+CANDIDATE_TURNS_DEG.setflags(write=False)
+CONDITIONS = {
+    1: ("none", ("path",)),
+    2: ("obst", ("path", "obstacle")),
+    3: ("targ", ("path", "target")),
+    4: ("both", ("path", "obstacle", "target")),
+}
+"""TASK code of a file name -> (condition name, instructed modules)."""
+PATH_LOOKAHEAD = 0.5
+"""The path angle is to the centre-line point this far past the nearest one (as the task)."""
+
+_NAME = re.compile(r"^(\d+)_(\d+)_(\d+)\.data$")
+_FIELDS = ("t", "x,z,heading", "targets", "obstacles", "waypoints", "elevator")
+
+
+def turn_to_action(turn_deg):
+    """Index (0..15) of the candidate turn nearest to each turn in degrees.
+
+    Turns are wrapped to ``(-180, 180]`` first; -180 counts as 180 (action 15).
+    """
+    t = np.asarray(wrap_deg(turn_deg), dtype=float)
+    k = np.rint(t / 22.5).astype(np.int64)
+    k = np.where(k <= -8, 8, k)
+    out = k + 7
+    return out if out.ndim else int(out)
+
+
+def _find_files(path: Path) -> list[Path]:
+    if path.is_file():
+        return [path]
+    if not path.is_dir():
+        raise LogFormatError(path, "no such file or folder; expected a walkway-vr folder, a "
+                             "subjSS folder or one SS_TRIAL_TASK.data file")
+    files = sorted(path.glob("*.data"))
+    if not files:
+        files = sorted(path.glob("*/*.data"))
+    if not files:
+        raise LogFormatError(
+            path, f"no .data files found in {path} or its subfolders ({path}/*/*.data); "
+            "expected subjSS/SS_TRIAL_TASK.data files"
+        )
+    return files
+
+
+def _pairs(text: str, path: Path, line: int, fld: str) -> np.ndarray:
+    parts = [p for p in text.strip().split(";") if p.strip()]
+    out = np.empty((len(parts), 2))
+    for k, p in enumerate(parts):
+        xy = p.split(",")
+        if len(xy) != 2:
+            raise LogFormatError(
+                path, f"expected 'x,z' pairs each ending in ';', found {p!r}", row=line, field=fld
+            )
+        try:
+            out[k, 0] = float(xy[0])
+            out[k, 1] = float(xy[1])
+        except ValueError:
+            raise LogFormatError(
+                path, f"expected numbers in 'x,z', found {p!r}", row=line, field=fld
+            ) from None
+    if not np.all(np.isfinite(out)):
+        raise LogFormatError(path, "coordinates must be finite numbers", row=line, field=fld)
+    return out
+
+
+def _read_trial(path: Path) -> dict:
+    """Parse one .data file into arrays; errors name the line and field."""
+    samples = []
+    with open(path, encoding="utf-8") as fh:
+        for line_no, raw in enumerate(fh, start=1):
+            if not raw.strip():
+                continue
+            fields = raw.rstrip("\r\n").split("#")
+            if len(fields) != len(_FIELDS):
+                raise LogFormatError(
+                    path,
+                    f"expected {len(_FIELDS)} fields separated by '#' "
+                    f"({' # '.join(_FIELDS)}), found {len(fields)}",
+                    row=line_no,
+                )
+            try:
+                t = int(fields[0])
+            except ValueError:
+                raise LogFormatError(
+                    path, f"expected an integer step index, found {fields[0]!r}", row=line_no,
+                    field="t",
+                ) from None
+            pose = fields[1].split(",")
+            try:
+                if len(pose) != 3:
+                    raise ValueError
+                x, z, h = (float(v) for v in pose)
+                if not (math.isfinite(x) and math.isfinite(z) and math.isfinite(h)):
+                    raise ValueError
+            except ValueError:
+                raise LogFormatError(
+                    path, f"expected three numbers 'x,z,heading', found {fields[1]!r}",
+                    row=line_no, field="x,z,heading",
+                ) from None
+            targets = _pairs(fields[2], path, line_no, "targets")
+            obstacles = _pairs(fields[3], path, line_no, "obstacles")
+            waypoints = _pairs(fields[4], path, line_no, "waypoints")
+            if waypoints.shape[0] < 2:
+                raise LogFormatError(path, "expected at least 2 waypoints", row=line_no,
+                                     field="waypoints")
+            samples.append((line_no, t, x, z, h, targets, obstacles, waypoints))
+    if len(samples) < 2:
+        raise LogFormatError(path, f"a trial needs at least 2 samples, found {len(samples)}")
+    return {"samples": samples}
+
+
+def _trial_rows(path: Path, subject: str, episode: int, trial: int, task: int,
+                path_width: float, lookahead: float) -> tuple[dict, int]:
+    samples = _read_trial(path)["samples"]
+    cond, active_mods = CONDITIONS[task]
+    n = len(samples) - 1
+    xs = np.array([s[2] for s in samples])
+    zs = np.array([s[3] for s in samples])
+    heading = 90.0 - np.array([s[4] for s in samples])
+    heading = np.asarray(wrap_deg(heading))
+    dx, dz = np.diff(xs), np.diff(zs)
+    step_len = np.hypot(dx, dz)
+    still = step_len < 1e-9
+    move = np.degrees(np.arctan2(dz, dx))
+    # reference direction of each step: the previous movement direction (the heading
+    # at the first step); a step without displacement keeps the reference direction.
+    ref = np.empty(n)
+    prev = np.full(n, np.nan)
+    cur = heading[0]
+    for t in range(n):
+        ref[t] = cur
+        if t > 0:
+            prev[t] = cur
+        if still[t]:
+            move[t] = cur
+        cur = move[t]
+    turn = np.asarray(wrap_deg(move - ref))
+    cols: dict[str, list] = {k: [] for k in ("d_target", "angle_target", "d_obstacle",
+                                             "angle_obstacle", "d_path", "angle_path",
+                                             "s_target", "s_obstacle", "s_path",
+                                             "n_targets", "n_obstacles")}
+    half = path_width / 2.0
+    for t in range(n):
+        _, _, x, z, _, targets, obstacles, waypoints = samples[t]
+        r = ref[t]
+        k, d, a = nearest_object_kernel(x, z, r, targets, np.ones(len(targets), np.bool_),
+                                        TARGET_RADIUS)
+        cols["d_target"].append(d)
+        cols["angle_target"].append(a)
+        cols["s_target"].append(state_index_scalar(d, a, FOV_HALF_DEG))
+        k, d, a = nearest_object_kernel(x, z, r, obstacles, np.ones(len(obstacles), np.bool_),
+                                        OBSTACLE_RADIUS)
+        cols["d_obstacle"].append(d)
+        cols["angle_obstacle"].append(a)
+        cols["s_obstacle"].append(state_index_scalar(d, a, FOV_HALF_DEG))
+        res = nearest_path_kernel(x, z, r, waypoints, half, lookahead)
+        cols["d_path"].append(res[2])
+        cols["angle_path"].append(res[3])
+        cols["s_path"].append(state_index_scalar(res[2], res[3], PATH_ANGLE_HALF_DEG))
+        cols["n_targets"].append(len(targets))
+        cols["n_obstacles"].append(len(obstacles))
+    out = {
+        "subject": [subject] * n,
+        "episode": [episode] * n,
+        "step": list(range(n)),
+        "condition": [cond] * n,
+        "active": ["|".join(active_mods)] * n,
+        "action": turn_to_action(turn).tolist(),
+        "reward": [0.0] * n,
+    }
+    for m in MODULES:
+        s = cols[f"s_{m}"]
+        out[f"state_{m}"] = s if m in active_mods else [pd.NA] * n
+    raw = {
+        "info_x": xs[:-1], "info_z": zs[:-1], "info_heading": heading[:-1],
+        "info_heading_vr": np.array([s[4] for s in samples[:-1]]),
+        "info_move_dir": move, "info_prev_move_dir": prev, "info_ref_dir": ref,
+        "info_step_len": step_len, "info_turn": turn, "info_still": still,
+    }
+    for m in MODULES:
+        raw[f"info_d_{m}"] = np.array(cols[f"d_{m}"])
+        raw[f"info_angle_{m}"] = np.array(cols[f"angle_{m}"])
+    raw["info_n_targets"] = np.array(cols["n_targets"])
+    raw["info_n_obstacles"] = np.array(cols["n_obstacles"])
+    raw["info_trial"] = np.full(n, trial)
+    raw["info_line"] = np.array([s[0] for s in samples[:-1]])
+    out.update(raw)
+    return out, int(still.sum())
+
+
+def walkway_vr_frame(
+    path: str | Path,
+    *,
+    subjects: Iterable[str | int] | None = None,
+    path_width: float = PATH_WIDTH,
+    path_lookahead: float = PATH_LOOKAHEAD,
+) -> tuple[pd.DataFrame, dict]:
+    """The VR trajectories as a step table and the keyword arguments of its LogMeta.
+
+    Parameters
+    ----------
+    path : str or Path
+        The walkway-vr folder (``subjSS/`` subfolders), one subject folder, or
+        one ``SS_TRIAL_TASK.data`` file.
+    subjects : iterable of str or int, optional
+        Keep only these subjects (e.g. ``["31", 32]``).
+    path_width : float
+        Walkway width used for the path module's edge distance (ours, as the task).
+    path_lookahead : float
+        Look-ahead of the path module's angle (ours, as the task).
+
+    Returns
+    -------
+    steps : pandas.DataFrame
+        Canonical columns and ``info_`` columns (``docs/walkway.md``).
+    meta : dict
+        ``task``, ``modules``, ``shared_actions``, ``settings``, ``source``,
+        ``subjects``, ``notes``.
+
+    Raises
+    ------
+    modfit.errors.LogFormatError
+        For a missing folder, no .data files, a file name not of the form
+        ``SS_TRIAL_TASK.data``, or a malformed line (named by line and field).
+    """
+    root = Path(path)
+    files = _find_files(root)
+    parsed = []
+    for f in files:
+        m = _NAME.match(f.name)
+        if not m:
+            raise LogFormatError(
+                f, "file name does not match SS_TRIAL_TASK.data (subject, trial and task "
+                "as integers, e.g. 31_5_1.data)"
+            )
+        subj, trial, task = m.group(1), int(m.group(2)), int(m.group(3))
+        if task not in CONDITIONS:
+            raise LogFormatError(f, f"TASK {task} in the file name: expected 1, 2, 3 or 4")
+        parsed.append((subj, trial, task, f))
+    if subjects is not None:
+        wanted = [str(s).removeprefix("subj") for s in subjects]
+        have = {p[0] for p in parsed}
+        missing = [s for s in wanted if s not in have]
+        if missing:
+            raise LogFormatError(root, f"subjects {missing} not found; found {sorted(have)}")
+        parsed = [p for p in parsed if p[0] in wanted]
+    parsed.sort(key=lambda p: (int(p[0]), p[1]))
+    seen = {}
+    for subj, trial, _, f in parsed:
+        if (subj, trial) in seen:
+            raise LogFormatError(f, f"trial {trial} of subject {subj} also in {seen[subj, trial]}")
+        seen[subj, trial] = f
+    parts = []
+    episode: dict[str, int] = {}
+    n_still = 0
+    subj_facts: dict[str, dict] = {}
+    for subj, trial, task, f in parsed:
+        ep = episode.get(subj, 0)
+        episode[subj] = ep + 1
+        rows, k = _trial_rows(f, subj, ep, trial, task, path_width, path_lookahead)
+        n_still += k
+        parts.append(pd.DataFrame(rows))
+        facts = subj_facts.setdefault(subj, {"trials": [], "conditions": []})
+        facts["trials"].append(trial)
+        facts["conditions"].append(CONDITIONS[task][0])
+    steps = pd.concat(parts, ignore_index=True)
+    for m in MODULES:
+        steps[f"state_{m}"] = steps[f"state_{m}"].astype("Int64")
+    sl = steps["info_step_len"].to_numpy()
+    settings = {
+        "candidate_turns_deg": CANDIDATE_TURNS_DEG.tolist(),
+        "action": "index of the nearest candidate turn to (movement direction t->t+1) minus "
+        "(movement direction t-1->t; the heading at a trial's first step)",
+        "angle_reference": "previous movement direction (heading at a trial's first step)",
+        "heading_convention": "degrees counter-clockwise from +x; heading = 90 - file heading",
+        "step_len": {
+            "mean": float(sl.mean()), "median": float(np.median(sl)), "sd": float(sl.std()),
+            "min": float(sl.min()), "max": float(sl.max()),
+        },
+        "obstacle_radius": OBSTACLE_RADIUS,
+        "target_radius": TARGET_RADIUS,
+        "path_width": float(path_width),
+        "path_lookahead": float(path_lookahead),
+        "conditions": {str(k): {"name": v[0], "active": list(v[1])} for k, v in CONDITIONS.items()},
+        "n_states": N_STATES,
+    }
+    notes = (
+        "Human data has no reward: the reward column is 0.0.",
+        "The last sample of each trial has no next displacement and is not an observation "
+        "(its position is the end of the trial's last step).",
+        f"{n_still} steps without displacement keep the previous movement direction "
+        "(turn 0, info_still True).",
+        "Module states are given for the instructed (active) modules only; objects are those "
+        "present at the step's line (touched objects are gone from later lines).",
+        "Source: Zhang, Zhang, Hayhoe, Ballard & Stone (2018) PLoS Comput. Biol. 14:e1006518, "
+        "corgiTrax/Sparse-Reinforcement-Learning human/data.",
+    )
+    meta = {
+        "task": "walkway-vr",
+        "modules": tuple(ModuleSpec(m, N_STATES, len(CANDIDATE_TURNS_DEG)) for m in MODULES),
+        "shared_actions": True,
+        "settings": settings,
+        "source": f"walkway-vr:{root}",
+        "subjects": subj_facts,
+        "notes": notes,
+    }
+    return steps, meta
+
+
+def read_walkway_vr(
+    path: str | Path,
+    *,
+    subjects: Iterable[str | int] | None = None,
+    path_width: float = PATH_WIDTH,
+    path_lookahead: float = PATH_LOOKAHEAD,
+):
+    """Read the walkway VR trajectories as a BehaviourLog.
+
+    Parameters
+    ----------
+    path : str or Path
+        The walkway-vr folder (``subjSS/`` subfolders), one subject folder, or
+        one ``SS_TRIAL_TASK.data`` file.
+    subjects : iterable of str or int, optional
+        Keep only these subjects.
+    path_width, path_lookahead : float
+        Path module geometry (see :func:`walkway_vr_frame`).
+
+    Returns
+    -------
+    modfit.formats.BehaviourLog
+        One episode per trial (numbered from 0 within each subject in trial
+        order), modules ``target``, ``obstacle``, ``path`` (442 states, 16
+        shared actions).
+    """
+    from modfit.formats.log import BehaviourLog, LogMeta
+
+    steps, meta = walkway_vr_frame(path, subjects=subjects, path_width=path_width,
+                                   path_lookahead=path_lookahead)
+    return BehaviourLog(steps, LogMeta(**meta), path=str(path))
