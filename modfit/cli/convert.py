@@ -1,0 +1,57 @@
+"""``modfit convert IN OUT``: read a behaviour log in any format, write canonical CSV or MCAP."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from modfit.errors import UserError
+
+
+def register(subparsers) -> None:
+    """Add the ``convert`` sub-command."""
+    from modfit.formats.detect import READ_FORMATS
+
+    p = subparsers.add_parser(
+        "convert",
+        help="convert a behaviour log to canonical CSV or MCAP",
+        description=(
+            "Read a behaviour log (canonical CSV or MCAP, bimanual CSV, a folder of "
+            "walkway VR files) and write it as canonical CSV or MCAP, chosen by OUT's "
+            "extension (.csv, .mcap). The output is written atomically."
+        ),
+    )
+    p.add_argument("input", metavar="IN", help="input file or folder")
+    p.add_argument("output", metavar="OUT", help="output file (.csv or .mcap)")
+    p.add_argument(
+        "--from",
+        dest="from_format",
+        choices=sorted(READ_FORMATS),
+        default=None,
+        help="input format (default: detected from the content)",
+    )
+    p.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Convert ``args.input`` to ``args.output``; return the exit code."""
+    from modfit.formats.detect import detect_format, format_for_path, read_log, write_log
+
+    out = Path(args.output)
+    out_format = format_for_path(out)
+    if out.is_dir():
+        raise UserError(f"{out} is a folder; expected a file name ending in .csv or .mcap")
+    if out.exists() and not args.force:
+        raise UserError(f"{out} exists; pass --force to overwrite it")
+    if not out.parent.exists():
+        raise UserError(f"{out.parent} does not exist")
+    in_format = args.from_format or detect_format(args.input)
+    log = read_log(args.input, format=in_format)
+    write_log(log, out, format=out_format)
+    n_sub = len(log.subjects)
+    print(
+        f"wrote {out} ({out_format}): {len(log)} steps, {n_sub} subject"
+        f"{'' if n_sub == 1 else 's'}, from {args.input} ({in_format})"
+    )
+    return 0
