@@ -361,7 +361,7 @@ class FitResult:
             lines.append("fixed: " + ", ".join(f"{n}={v:g}" for n, v in fixed.items()))
         lines.append("=" * width)
         lines.append(
-            f"{'parameter':<16}{'mean':>12}{'sd':>12}{'median':>12}{'mean se':>12}{'at bound':>8}"
+            f"{'parameter':<16}{'mean':>12}{'sd':>12}{'median':>12}{'mean se':>12}{'at bound':>10}"
         )
         lines.append("-" * width)
         bounds = [s.split() for s in ok["bound_params"].fillna("")]
@@ -371,7 +371,7 @@ class FitResult:
             nb = sum(n in b for b in bounds)
             lines.append(
                 f"{n:<16}{v.mean():>12.4g}{v.std(ddof=1) if n_ok > 1 else math.nan:>12.4g}"
-                f"{v.median():>12.4g}{se.mean():>12.4g}{nb:>8d}"
+                f"{v.median():>12.4g}{se.mean():>12.4g}{nb:>10d}"
             )
         if self.group_ is not None:
             lines.append("-" * width)
@@ -399,7 +399,9 @@ class FitResult:
             s = f"{v.sum():.2f}"
             return s + (f" ({int(v.isna().sum())} NaN)" if v.isna().any() else "")
 
-        lines.append(f"sum loglik: {tot('loglik')}    sum AIC: {tot('aic')}    sum BIC: {tot('bic')}")
+        lines.append(
+            f"sum loglik: {tot('loglik')}    sum AIC: {tot('aic')}    sum BIC: {tot('bic')}"
+        )
         lines.append(f"sum LME: {tot('lme')}")
         flagged = []
         for _, r in df.iterrows():
