@@ -211,3 +211,137 @@ def trajectory_frame(
     for key, values in traj.raw.items():
         cols[f"info_{key}"] = values
     return pd.DataFrame(cols)
+
+
+#: Agent settings each task's simulations use unless a parameter overrides them
+#: (modfit's defaults; the chapter's studies in ``sims/`` set their own).
+TASK_AGENT_DEFAULTS = {
+    "gridworld": {"gamma": 0.9, "scheduler": "given", "tau": 0.5},
+    "foraging": {"gamma": 0.9, "scheduler": "softmax", "n_active": 4, "tau": 0.2},
+    "walkway": {"gamma": 0.9, "scheduler": "random", "n_active": 2, "tau": 0.5},
+    "bimanual": {"scheduler": "given", "tau": 0.2, "alpha": 0.3},
+    "bandit": {"scheduler": "given", "tau": 0.2, "alpha": 0.3},
+}
+
+#: Episodes per simulated subject unless ``n_episodes`` is given.
+TASK_EPISODES = {"gridworld": 100, "foraging": 200, "walkway": 50, "bimanual": 1, "bandit": 4}
+
+
+def simulate_log(
+    task_name: str,
+    model_name: str | None = None,
+    *,
+    n_subjects: int = 1,
+    params: dict | None = None,
+    subject_params: dict | None = None,
+    seed: int | None = 0,
+    n_episodes: int | None = None,
+    task_settings: dict | None = None,
+    progress: bool = False,
+):
+    """Simulate ``n_subjects`` subjects and return their :class:`BehaviourLog`.
+
+    Parameters
+    ----------
+    task_name : str
+        A task of :mod:`modfit.tasks.registry`.
+    model_name : str, optional
+        A learning model of :mod:`modfit.models.agent_models` (default:
+        ``"modular"``, or ``"bimanual-decomposed"`` for the bimanual task).
+    n_subjects : int
+        Subjects, each with its own child seed of ``seed``.
+    params : dict, optional
+        Agent settings for every subject (``alpha``, ``beta``, ``tau``, ...).
+    subject_params : dict, optional
+        ``{subject: {name: value}}``: per-subject values on top of ``params``.
+    seed : int
+        The root seed; same seed, same log.
+    n_episodes : int, optional
+        Episodes per subject (default from ``TASK_EPISODES``).
+    task_settings : dict, optional
+        Settings of the task (see ``modfit.tasks.registry.task_settings``).
+    """
+    from tqdm.auto import tqdm
+
+    from modfit import __version__
+    from modfit.formats.log import BehaviourLog, LogMeta
+    from modfit.models.registry import get_model
+    from modfit.tasks.registry import make_task
+
+    if model_name is None:
+        model_name = "bimanual-decomposed" if task_name == "bimanual" else "modular"
+        if task_name == "bandit":
+            model_name = "bandit"
+    model = get_model(model_name, kind="learner")
+    _check_param_names(model, params, subject_params)
+    task_settings = dict(task_settings or {})
+    n_episodes = int(n_episodes or TASK_EPISODES.get(task_name, 10))
+    subject_params = subject_params or {}
+    width = max(2, len(str(n_subjects)))
+    subjects = [f"s{i + 1:0{width}d}" for i in range(n_subjects)]
+    frames, facts = [], {}
+    seeds = child_seeds(seed, n_subjects)
+    task = None
+    for subject, seq in tqdm(
+        list(zip(subjects, seeds)), desc=f"simulate {task_name}", disable=not progress
+    ):
+        task = make_task(task_name, **task_settings)
+        values = {**TASK_AGENT_DEFAULTS.get(task_name, {}), **(params or {})}
+        values.update(subject_params.get(subject, {}))
+        config = model.config(values)
+        traj = run_agent(task, config, n_episodes, seq, adapter=model.make_adapter())
+        summed = task.settings.get("feedback") == "summed"
+        frame = trajectory_frame(
+            traj,
+            [m.name for m in task.modules],
+            task.shared_actions,
+            subject,
+            condition=task.settings.get("feedback"),
+            module_rewards=not summed,
+        )
+        if summed:
+            for i, m in enumerate(task.modules):
+                frame[f"info_true_reward_{m.name}"] = traj.data.module_rewards[:, i]
+        frames.append(frame)
+        facts[subject] = {
+            "params": {p: values[p] for p in model.parameter_names if p in values}
+            | {p: getattr(config, p) for p in model.parameter_names},
+            "seed_spawn_key": list(seq.spawn_key),
+        }
+    meta = LogMeta(
+        task=task_name,
+        modules=tuple(task.modules),
+        shared_actions=bool(task.shared_actions),
+        settings=dict(task.settings),
+        source="modfit simulate",
+        generator={
+            "model": model.name,
+            "seed": seed,
+            "n_episodes": n_episodes,
+            "params": {k: v for k, v in (params or {}).items()},
+            "agent": model.config(
+                {**TASK_AGENT_DEFAULTS.get(task_name, {}), **(params or {})}
+            ).as_dict(),
+        },
+        subjects=facts,
+        modfit_version=__version__,
+    )
+    steps = pd.concat(frames, ignore_index=True)
+    return BehaviourLog(steps, meta)
+
+
+def _check_param_names(model, params, subject_params) -> None:
+    from modfit.agent.config import AgentConfig
+
+    known = set(model.parameter_names) | (set(AgentConfig.__dataclass_fields__) - {"extra"})
+    names = set(params or {})
+    for values in (subject_params or {}).values():
+        names |= set(values)
+    unknown = sorted(names - known)
+    if unknown:
+        from modfit.errors import ModelSpecError
+
+        raise ModelSpecError(
+            f"model {model.name!r} has no setting {', '.join(map(repr, unknown))}; "
+            f"its settings: {', '.join(sorted(known))}"
+        )

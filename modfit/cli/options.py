@@ -1,0 +1,49 @@
+"""Parsing helpers shared by the sub-commands: ``name=value`` lists and outputs."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+from modfit.errors import UserError
+
+
+def parse_assignments(items, what: str = "--param", numeric: bool = True) -> dict:
+    """``["alpha=0.3", "beta=0.1"]`` -> ``{"alpha": 0.3, "beta": 0.1}``."""
+    out = {}
+    for item in items or []:
+        for part in str(item).split(",") if numeric else [item]:
+            if not part.strip():
+                continue
+            name, sep, value = part.partition("=")
+            name = name.strip()
+            if not sep or not name or not value.strip():
+                raise UserError(f"{what} {part!r}: expected NAME=VALUE")
+            out[name] = parse_value(value.strip(), f"{what} {name}") if numeric else value.strip()
+    return out
+
+
+def parse_value(text: str, where: str):
+    """A number, a boolean, a list of numbers or a plain word."""
+    lowered = text.lower()
+    if lowered in ("true", "false"):
+        return lowered == "true"
+    try:
+        value = ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+        return text
+    if isinstance(value, int | float | tuple | list):
+        return value
+    raise UserError(f"{where}: cannot use {text!r} as a value")
+
+
+def output_path(path: str, force: bool = False, suffixes=(".csv", ".mcap")) -> Path:
+    """Check an output path: known suffix, parent folder exists, no silent overwrite."""
+    p = Path(path)
+    if suffixes and p.suffix.lower() not in suffixes:
+        raise UserError(f"--out {path}: expected a file ending in {' or '.join(suffixes)}")
+    if not p.parent.exists():
+        raise UserError(f"--out {path}: folder {p.parent} does not exist")
+    if p.exists() and not force:
+        raise UserError(f"--out {path} exists; pass --force to replace it")
+    return p

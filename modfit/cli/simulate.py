@@ -1,0 +1,66 @@
+"""``modfit simulate TASK``: run the modular agent in a task and write its log."""
+
+from __future__ import annotations
+
+from modfit.cli.options import output_path, parse_assignments
+from modfit.errors import ModelSpecError, UserError
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "simulate",
+        help="simulate subjects in a task and write a behaviour log",
+        description="Simulate subjects with the learning modular agent and write a "
+        "behaviour log (CSV or MCAP, from the extension of --out). Same seed, same file.",
+    )
+    p.add_argument("task", help="gridworld, foraging, walkway, bimanual or bandit")
+    p.add_argument("--subjects", type=int, default=1, help="number of subjects (default 1)")
+    p.add_argument("--episodes", type=int, default=None, help="episodes per subject")
+    p.add_argument("--model", default=None, help="learning model (default by task)")
+    p.add_argument(
+        "--variant", choices=("decomposed", "joint", "credit"), default=None,
+        help="bimanual agent variant (sets --model)",
+    )
+    p.add_argument(
+        "--param", action="append", default=[], metavar="NAME=VALUE",
+        help="agent setting for every subject (repeatable), e.g. alpha=0.3",
+    )
+    p.add_argument(
+        "--task-setting", action="append", default=[], metavar="NAME=VALUE",
+        help="task setting (repeatable), e.g. feedback=summed",
+    )
+    p.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
+    p.add_argument("--out", required=True, help="FILE.csv or FILE.mcap")
+    p.add_argument("--force", action="store_true", help="replace an existing --out")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from modfit.formats import write_log
+    from modfit.models.agent_models import BIMANUAL_VARIANTS
+    from modfit.simulate import simulate_log
+
+    if args.subjects < 1:
+        raise UserError(f"--subjects {args.subjects}: expected at least 1")
+    if args.episodes is not None and args.episodes < 1:
+        raise UserError(f"--episodes {args.episodes}: expected at least 1")
+    out = output_path(args.out, args.force)
+    model = args.model
+    if args.variant:
+        if args.task != "bimanual":
+            raise UserError("--variant is for the bimanual task")
+        model = BIMANUAL_VARIANTS[args.variant]
+    params = parse_assignments(args.param, "--param")
+    settings = parse_assignments(args.task_setting, "--task-setting")
+    try:
+        log = simulate_log(
+            args.task, model, n_subjects=args.subjects, params=params, seed=args.seed,
+            n_episodes=args.episodes, task_settings=settings, progress=not args.no_progress,
+        )
+    except (ModelSpecError, TypeError, ValueError) as exc:
+        raise UserError(str(exc)) from exc
+    write_log(log, out)
+    print(f"wrote {out}: {len(log.steps)} steps, {len(log.subjects)} subjects "
+          f"({args.task}, model {log.meta.generator['model']}, seed {args.seed})")
+    return 0

@@ -1,0 +1,308 @@
+"""Learning modular-agent models, declared as data.
+
+Each :class:`AgentModel` names the agent's credit rule, how its modules map
+onto the log's (an adapter), its parameters with bounds and priors, which of
+them are free by default, and the agent settings the model itself fixes. The
+same declaration builds the simulator's :class:`~modfit.agent.AgentConfig` and
+the likelihood, so the two cannot drift apart.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from modfit.agent import kernels
+from modfit.agent.adapters import JointModule, SameModules
+from modfit.agent.agent import kalman_size, table_shape
+from modfit.agent.config import (
+    HP_ALPHA,
+    HP_BETA,
+    HP_P0,
+    HP_Q,
+    HP_Q0,
+    HP_R0,
+    HP_SIGMA_OBS2,
+    HP_TAU,
+    AgentConfig,
+)
+from modfit.agent.spec import ReplayData
+from modfit.errors import ModelSpecError
+from modfit.models.parameters import Parameter
+from modfit.models.spec import ModelSpec
+
+HP_INDEX = {
+    "alpha": HP_ALPHA,
+    "beta": HP_BETA,
+    "tau": HP_TAU,
+    "sigma_obs2": HP_SIGMA_OBS2,
+    "q": HP_Q,
+    "p0": HP_P0,
+    "q0": HP_Q0,
+    "r0": HP_R0,
+}
+
+PARAMETERS = {
+    "alpha": Parameter("alpha", 0.0, 1.0, 0.1, "beta(1.1, 1.1)", "value learning rate (eq. 17)"),
+    "beta": Parameter("beta", 0.0, 1.0, 0.1, "beta(1.1, 1.1)", "credit-assignment rate (eq. 16)"),
+    "tau": Parameter("tau", 1e-3, 100.0, 1.0, "lognormal(0, 1.5)", "softmax temperature (eq. 10)"),
+    "gamma": Parameter("gamma", 0.0, 1.0, 0.9, "beta(2, 2)", "discount (eq. 18)"),
+    "sigma_obs2": Parameter(
+        "sigma_obs2", 1e-6, 100.0, 1.0, "lognormal(0, 1.5)", "observation noise of G (eq. 20)"
+    ),
+    "p0": Parameter("p0", 1e-6, 100.0, 1.0, "lognormal(0, 1.5)", "initial reward variance"),
+    "q": Parameter("q", 0.0, 10.0, 0.0, "halfnormal(0.1)", "process noise of reward variance"),
+    "q0": Parameter("q0", -50.0, 50.0, 0.0, "normal(0, 5)", "initial action values"),
+    "r0": Parameter("r0", -50.0, 50.0, 0.0, "normal(0, 5)", "initial reward estimates"),
+}
+
+
+@dataclass
+class AgentData:
+    """One subject's steps, in the model's view, with what the kernel needs."""
+
+    replay: ReplayData
+    n_actions: np.ndarray
+    S: int
+    A: int
+    kalman_n: int
+    shared: bool
+    subject: str = ""
+
+    @property
+    def n_obs(self) -> int:
+        return self.replay.n_steps
+
+
+@dataclass(frozen=True)
+class AgentModel:
+    """A learning modular-agent model.
+
+    Parameters
+    ----------
+    name : str
+        Model name used on the command line and in result tables.
+    description : str
+        One line.
+    credit : str
+        The credit rule (see :class:`~modfit.agent.AgentConfig`).
+    default_free : tuple of str
+        Parameters fitted unless ``--free`` says otherwise.
+    settings : dict
+        Agent settings the model fixes (e.g. ``beta=1`` for a delta rule).
+    adapter : callable
+        Builds the adapter between the log's modules and the agent's.
+    tasks : tuple of str or None
+        Log tasks the model applies to (None: any modular log).
+    needs_module_rewards : bool
+        The model reads each module's own reward (separate feedback).
+    """
+
+    name: str
+    description: str
+    credit: str
+    default_free: tuple[str, ...]
+    settings: dict = field(default_factory=dict)
+    adapter: Callable = SameModules
+    tasks: tuple[str, ...] | None = None
+    needs_module_rewards: bool = False
+    kind: str = "learner"
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        names = ["alpha", "beta", "tau", "gamma", "q0", "r0"]
+        if self.credit in ("variance", "kalman"):
+            names += ["sigma_obs2", "p0", "q"]
+        return tuple(names)
+
+    def parameters(self) -> tuple[Parameter, ...]:
+        out = []
+        for n in self.parameter_names:
+            p = PARAMETERS[n]
+            if n in self.settings:
+                v = float(self.settings[n])
+                p = Parameter(p.name, p.lower, p.upper, v, p.prior, p.description)
+            out.append(p)
+        return tuple(out)
+
+    def config(self, params: dict | None = None, **extra) -> AgentConfig:
+        """The agent's settings at ``params`` (model settings, then params, then extra)."""
+        values = {p.name: p.default for p in self.parameters()}
+        values.update(self.settings)
+        values.update(params or {})
+        values.update(extra)
+        values["credit"] = self.credit
+        known = set(AgentConfig.__dataclass_fields__)
+        return AgentConfig(**{k: v for k, v in values.items() if k in known})
+
+    def make_adapter(self):
+        return self.adapter()
+
+    def check_log(self, log) -> None:
+        """Refuse a log this model cannot score, saying what is missing."""
+        meta = log.meta
+        if self.tasks is not None and meta.task not in self.tasks:
+            raise ModelSpecError(
+                f"model {self.name!r} is for {', '.join(self.tasks)} logs; "
+                f"{log.path} holds a {meta.task!r} log"
+            )
+        if self.needs_module_rewards:
+            cols = [f"reward_{m}" for m in meta.module_names]
+            missing = [c for c in cols if c not in log.steps.columns]
+            if missing and not isinstance(self.make_adapter(), SameModules | JointModule):
+                raise ModelSpecError(f"model {self.name!r} needs columns {missing} in {log.path}")
+
+    def prepare(self, log, subject: str) -> AgentData:
+        """One subject's data in the agent's view (done once per subject per fit)."""
+        adapter = self.make_adapter()
+        modules, shared = adapter.agent_modules(log.meta.modules, log.meta.shared_actions)
+        replay = adapter.replay(log.replay_data(subject))
+        if self.needs_module_rewards and isinstance(adapter, SameModules):
+            own = replay.module_rewards
+            if np.isnan(own[replay.active]).any():
+                raise ModelSpecError(
+                    f"model {self.name!r} needs each active module's own reward; "
+                    f"subject {subject!r} of {log.path} lacks some reward_<module> values"
+                )
+        M, S, A = table_shape(modules)
+        return AgentData(
+            replay=replay,
+            n_actions=np.array([m.n_actions for m in modules], dtype=np.int64),
+            S=S,
+            A=A,
+            kalman_n=kalman_size(modules, self.credit),
+            shared=shared,
+            subject=subject,
+        )
+
+    def spec(self) -> ModelSpec:
+        """The likelihood as a :class:`~modfit.models.ModelSpec`."""
+        params = self.parameters()
+        names = [p.name for p in params]
+        base_cfg = self.config()
+        base_hp = base_cfg.packed()
+        hp_cols = np.array([HP_INDEX.get(n, -1) for n in names])
+        gamma_col = names.index("gamma")
+        credit = base_cfg.credit_code
+        terminal = base_cfg.terminal_code == 1
+        reset_each = base_cfg.reset_each_episode
+
+        def pack(theta: np.ndarray, M: int) -> tuple[np.ndarray, np.ndarray]:
+            theta = np.atleast_2d(theta)
+            HP = np.repeat(base_hp[None, :], theta.shape[0], axis=0)
+            for j, col in enumerate(hp_cols):
+                if col >= 0:
+                    HP[:, col] = theta[:, j]
+            GAM = np.repeat(theta[:, gamma_col : gamma_col + 1], M, axis=1)
+            return HP, GAM
+
+        def loglik(theta: np.ndarray, data: AgentData) -> float:
+            d = data.replay
+            HP, GAM = pack(theta, d.n_modules)
+            logp = np.empty(d.n_steps)
+            return kernels.replay_loglik(
+                HP[0], GAM[0], credit, terminal, reset_each, data.shared, data.n_actions,
+                data.S, data.A, data.kalman_n, d.episode, d.active, d.states, d.actions,
+                d.reward, d.module_rewards, logp,
+            )
+
+        def loglik_batch(thetas: np.ndarray, data: AgentData) -> np.ndarray:
+            d = data.replay
+            HP, GAM = pack(thetas, d.n_modules)
+            return kernels.replay_loglik_batch(
+                HP, GAM, credit, terminal, reset_each, data.shared, data.n_actions,
+                data.S, data.A, data.kalman_n, d.episode, d.active, d.states, d.actions,
+                d.reward, d.module_rewards,
+            )
+
+        return ModelSpec(
+            name=self.name,
+            parameters=params,
+            loglik=loglik,
+            loglik_batch=loglik_batch,
+            description=self.description,
+            n_obs=lambda data: data.n_obs,
+        )
+
+    def step_logprobs(self, params: dict, data: AgentData) -> np.ndarray:
+        """Per-step log-probability of the observed action(s) at ``params``."""
+        cfg = self.config(params)
+        d = data.replay
+        logp = np.empty(d.n_steps)
+        kernels.replay_loglik(
+            cfg.packed(), cfg.gammas(d.n_modules), cfg.credit_code, cfg.terminal_code == 1,
+            cfg.reset_each_episode, data.shared, data.n_actions, data.S, data.A,
+            data.kalman_n, d.episode, d.active, d.states, d.actions, d.reward,
+            d.module_rewards, logp,
+        )
+        return logp
+
+
+BANDIT_SETTINGS = {"beta": 1.0, "gamma": 0.0}
+
+AGENT_MODELS = {
+    m.name: m
+    for m in [
+        AgentModel(
+            "modular",
+            "learning modular agent, fixed credit-assignment rate beta (eqs. 10, 16-18)",
+            credit="fixed",
+            default_free=("alpha", "beta", "tau"),
+        ),
+        AgentModel(
+            "modular-variance",
+            "learning modular agent, variance-weighted credit assignment (eq. 20)",
+            credit="variance",
+            default_free=("alpha", "tau", "sigma_obs2"),
+        ),
+        AgentModel(
+            "modular-noise",
+            "learning modular agent, each module treats G as its own reward (Chang et al. 2004)",
+            credit="noise",
+            default_free=("alpha", "beta", "tau"),
+        ),
+        AgentModel(
+            "bimanual-decomposed",
+            "one delta-rule learner per hand, each from its own hand's reward "
+            "(from G when feedback is summed)",
+            credit="oracle",
+            default_free=("alpha", "tau"),
+            settings=BANDIT_SETTINGS,
+            adapter=lambda: SameModules(own_reward="module_or_global"),
+            tasks=("bimanual",),
+        ),
+        AgentModel(
+            "bimanual-joint",
+            "one delta-rule learner over the four joint actions, from the total reward",
+            credit="fixed",
+            default_free=("alpha", "tau"),
+            settings=BANDIT_SETTINGS,
+            adapter=JointModule,
+            tasks=("bimanual",),
+        ),
+        AgentModel(
+            "bimanual-credit",
+            "one learner per hand, summed feedback only, credit assignment with beta",
+            credit="fixed",
+            default_free=("alpha", "beta", "tau"),
+            settings={"gamma": 0.0},
+            tasks=("bimanual",),
+        ),
+        AgentModel(
+            "bandit",
+            "single-module Q-learner (delta rule), values reset at each episode/block",
+            credit="oracle",
+            default_free=("alpha", "tau"),
+            settings={**BANDIT_SETTINGS, "reset_each_episode": True},
+            adapter=lambda: SameModules(own_reward="module_or_global"),
+        ),
+    ]
+}
+
+BIMANUAL_VARIANTS = {
+    "decomposed": "bimanual-decomposed",
+    "joint": "bimanual-joint",
+    "credit": "bimanual-credit",
+}
