@@ -148,7 +148,7 @@ def _to_float(s: pd.Series, col: Column, ck: _Checker) -> pd.Series:
         num = pd.to_numeric(obj, errors="coerce").astype("float64")
         bad = ck.first(num.isna().to_numpy() & ~miss)
         if bad is not None:
-            ck.fail(f"expected a number, found {s.iloc[bad]!r}", bad, name)
+            ck.fail(f"expected a finite number, found {s.iloc[bad]!r}", bad, name)
     vals = num.to_numpy(dtype=np.float64, na_value=np.nan)
     if col.nonempty:
         bad = ck.first(miss)
