@@ -114,8 +114,9 @@ def test_distance_after_move_law_of_cosines():
     assert g.distance_after_move(1.0, 0.0, 180.0, 0.2) == pytest.approx(1.2)
     assert g.distance_after_move(1.0, 90.0, 0.0, 0.2) == pytest.approx(math.sqrt(1.04))
     turns = np.array([-15.0, -7.5, 0.0, 7.5, 15.0])
-    out = g.distance_after_move(np.array([1.0, 2.0])[:, None], np.array([30.0, -20.0])[:, None],
-                                turns, 0.2)
+    out = g.distance_after_move(
+        np.array([1.0, 2.0])[:, None], np.array([30.0, -20.0])[:, None], turns, 0.2
+    )
     assert out.shape == (2, 5)
     # agrees with moving a point and measuring
     for i, (d, a) in enumerate([(1.0, 30.0), (2.0, -20.0)]):

@@ -18,8 +18,13 @@ STRAIGHT = np.array([[0.0, 0.0], [10.0, 0.0]])
 
 
 def straight_layout(obstacles=(), targets=()):
-    return WalkwayLayout(STRAIGHT, np.array(obstacles).reshape(-1, 2),
-                         np.array(targets).reshape(-1, 2), (0.0, 0.0), 0.0)
+    return WalkwayLayout(
+        STRAIGHT,
+        np.array(obstacles).reshape(-1, 2),
+        np.array(targets).reshape(-1, 2),
+        (0.0, 0.0),
+        0.0,
+    )
 
 
 def test_shape_and_attributes():
@@ -31,8 +36,17 @@ def test_shape_and_attributes():
     obs, info = task.reset(seed=0)
     assert obs.dtype == np.int64 and obs.shape == (3,)
     assert info["relevant"].tolist() == [True, True, True] and info["given_active"] is None
-    for key in ("x", "z", "heading", "d_path", "angle_path", "d_obstacle", "angle_obstacle",
-                "d_litter", "angle_litter"):
+    for key in (
+        "x",
+        "z",
+        "heading",
+        "d_path",
+        "angle_path",
+        "d_obstacle",
+        "angle_obstacle",
+        "d_litter",
+        "angle_litter",
+    ):
         assert key in info["raw"]
     obs, r, term, trunc, info = task.step(2)
     assert info["module_rewards"].dtype == np.float64 and info["module_rewards"].shape == (3,)
@@ -69,8 +83,9 @@ def test_litter_absent_state_and_activation():
 
 
 def test_termination_at_path_end():
-    layout = WalkwayLayout(np.array([[0.0, 0.0], [1.0, 0.0]]), np.zeros((0, 2)),
-                           np.zeros((0, 2)), (0.0, 0.0), 0.0)
+    layout = WalkwayLayout(
+        np.array([[0.0, 0.0], [1.0, 0.0]]), np.zeros((0, 2)), np.zeros((0, 2)), (0.0, 0.0), 0.0
+    )
     task = WalkwayTask(noise_var=0.0, layout=layout)
     task.reset(seed=0)
     ends = [task.step(2)[2] for _ in range(3)]
@@ -85,7 +100,8 @@ def test_replay_of_given_layout_via_options():
     _, info = task.reset(seed=5, options={"layout": layout})
     assert task.scene is layout
     assert info["raw"]["x"] == 0.0 and info["raw"]["d_obstacle"] == pytest.approx(
-        np.hypot(2.0, 0.3) - layout.obstacle_radius)
+        np.hypot(2.0, 0.3) - layout.obstacle_radius
+    )
     task.reset()  # the options layout holds for one episode only
     assert task.scene is not layout
     with pytest.raises(TaskSettingError):
@@ -126,13 +142,39 @@ def test_step_kernels_compiled_equal_reference():
         for fn in (walk_step_kernel, walk_step_kernel.py_func):
             oa = np.ones(len(sc.obstacles), bool)
             ta = np.ones(len(sc.targets), bool)
-            res = fn(x, z, h, turn, 0.2, sc.obstacles, oa, sc.targets, ta, sc.waypoints,
-                     0.4, 0.1753, 0.2134, True)
+            res = fn(
+                x,
+                z,
+                h,
+                turn,
+                0.2,
+                sc.obstacles,
+                oa,
+                sc.targets,
+                ta,
+                sc.waypoints,
+                0.4,
+                0.1753,
+                0.2134,
+                True,
+            )
             out.append((res, oa.copy(), ta.copy()))
         assert np.allclose(out[0][0][:3], out[1][0][:3]) and out[0][0][3:] == out[1][0][3:]
         assert np.array_equal(out[0][1], out[1][1]) and np.array_equal(out[0][2], out[1][2])
-        args = (x, z, h, sc.obstacles, np.ones(len(sc.obstacles), bool), sc.targets,
-                np.ones(len(sc.targets), bool), sc.waypoints, 0.4, 0.5, 0.1753, 0.2134)
+        args = (
+            x,
+            z,
+            h,
+            sc.obstacles,
+            np.ones(len(sc.obstacles), bool),
+            sc.targets,
+            np.ones(len(sc.targets), bool),
+            sc.waypoints,
+            0.4,
+            0.5,
+            0.1753,
+            0.2134,
+        )
         s1, c1 = observe_kernel(*args)
         s2, c2 = observe_kernel.py_func(*args)
         assert np.array_equal(s1, s2) and np.allclose(c1, c2, equal_nan=True)

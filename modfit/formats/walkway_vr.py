@@ -85,15 +85,19 @@ def _find_files(path: Path) -> list[Path]:
     if path.is_file():
         return [path]
     if not path.is_dir():
-        raise LogFormatError(path, "no such file or folder; expected a walkway-vr folder, a "
-                             "subjSS folder or one SS_TRIAL_TASK.data file")
+        raise LogFormatError(
+            path,
+            "no such file or folder; expected a walkway-vr folder, a "
+            "subjSS folder or one SS_TRIAL_TASK.data file",
+        )
     files = sorted(path.glob("*.data"))
     if not files:
         files = sorted(path.glob("*/*.data"))
     if not files:
         raise LogFormatError(
-            path, f"no .data files found in {path} or its subfolders ({path}/*/*.data); "
-            "expected subjSS/SS_TRIAL_TASK.data files"
+            path,
+            f"no .data files found in {path} or its subfolders ({path}/*/*.data); "
+            "expected subjSS/SS_TRIAL_TASK.data files",
         )
     return files
 
@@ -138,7 +142,9 @@ def _read_trial(path: Path) -> dict:
                 t = int(fields[0])
             except ValueError:
                 raise LogFormatError(
-                    path, f"expected an integer step index, found {fields[0]!r}", row=line_no,
+                    path,
+                    f"expected an integer step index, found {fields[0]!r}",
+                    row=line_no,
                     field="t",
                 ) from None
             pose = fields[1].split(",")
@@ -150,23 +156,33 @@ def _read_trial(path: Path) -> dict:
                     raise ValueError
             except ValueError:
                 raise LogFormatError(
-                    path, f"expected three numbers 'x,z,heading', found {fields[1]!r}",
-                    row=line_no, field="x,z,heading",
+                    path,
+                    f"expected three numbers 'x,z,heading', found {fields[1]!r}",
+                    row=line_no,
+                    field="x,z,heading",
                 ) from None
             targets = _pairs(fields[2], path, line_no, "targets")
             obstacles = _pairs(fields[3], path, line_no, "obstacles")
             waypoints = _pairs(fields[4], path, line_no, "waypoints")
             if waypoints.shape[0] < 2:
-                raise LogFormatError(path, "expected at least 2 waypoints", row=line_no,
-                                     field="waypoints")
+                raise LogFormatError(
+                    path, "expected at least 2 waypoints", row=line_no, field="waypoints"
+                )
             samples.append((line_no, t, x, z, h, targets, obstacles, waypoints))
     if len(samples) < 2:
         raise LogFormatError(path, f"a trial needs at least 2 samples, found {len(samples)}")
     return {"samples": samples}
 
 
-def _trial_rows(path: Path, subject: str, episode: int, trial: int, task: int,
-                path_width: float, lookahead: float) -> tuple[dict, int]:
+def _trial_rows(
+    path: Path,
+    subject: str,
+    episode: int,
+    trial: int,
+    task: int,
+    path_width: float,
+    lookahead: float,
+) -> tuple[dict, int]:
     samples = _read_trial(path)["samples"]
     cond, active_mods = CONDITIONS[task]
     n = len(samples) - 1
@@ -191,21 +207,35 @@ def _trial_rows(path: Path, subject: str, episode: int, trial: int, task: int,
             move[t] = cur
         cur = move[t]
     turn = np.asarray(wrap_deg(move - ref))
-    cols: dict[str, list] = {k: [] for k in ("d_target", "angle_target", "d_obstacle",
-                                             "angle_obstacle", "d_path", "angle_path",
-                                             "s_target", "s_obstacle", "s_path",
-                                             "n_targets", "n_obstacles")}
+    cols: dict[str, list] = {
+        k: []
+        for k in (
+            "d_target",
+            "angle_target",
+            "d_obstacle",
+            "angle_obstacle",
+            "d_path",
+            "angle_path",
+            "s_target",
+            "s_obstacle",
+            "s_path",
+            "n_targets",
+            "n_obstacles",
+        )
+    }
     half = path_width / 2.0
     for t in range(n):
         _, _, x, z, _, targets, obstacles, waypoints = samples[t]
         r = ref[t]
-        k, d, a = nearest_object_kernel(x, z, r, targets, np.ones(len(targets), np.bool_),
-                                        TARGET_RADIUS)
+        k, d, a = nearest_object_kernel(
+            x, z, r, targets, np.ones(len(targets), np.bool_), TARGET_RADIUS
+        )
         cols["d_target"].append(d)
         cols["angle_target"].append(a)
         cols["s_target"].append(state_index_scalar(d, a, FOV_HALF_DEG))
-        k, d, a = nearest_object_kernel(x, z, r, obstacles, np.ones(len(obstacles), np.bool_),
-                                        OBSTACLE_RADIUS)
+        k, d, a = nearest_object_kernel(
+            x, z, r, obstacles, np.ones(len(obstacles), np.bool_), OBSTACLE_RADIUS
+        )
         cols["d_obstacle"].append(d)
         cols["angle_obstacle"].append(a)
         cols["s_obstacle"].append(state_index_scalar(d, a, FOV_HALF_DEG))
@@ -228,10 +258,16 @@ def _trial_rows(path: Path, subject: str, episode: int, trial: int, task: int,
         s = cols[f"s_{m}"]
         out[f"state_{m}"] = s if m in active_mods else [pd.NA] * n
     raw = {
-        "info_x": xs[:-1], "info_z": zs[:-1], "info_heading": heading[:-1],
+        "info_x": xs[:-1],
+        "info_z": zs[:-1],
+        "info_heading": heading[:-1],
         "info_heading_vr": np.array([s[4] for s in samples[:-1]]),
-        "info_move_dir": move, "info_prev_move_dir": prev, "info_ref_dir": ref,
-        "info_step_len": step_len, "info_turn": turn, "info_still": still,
+        "info_move_dir": move,
+        "info_prev_move_dir": prev,
+        "info_ref_dir": ref,
+        "info_step_len": step_len,
+        "info_turn": turn,
+        "info_still": still,
     }
     for m in MODULES:
         raw[f"info_d_{m}"] = np.array(cols[f"d_{m}"])
@@ -286,8 +322,9 @@ def walkway_vr_frame(
         m = _NAME.match(f.name)
         if not m:
             raise LogFormatError(
-                f, "file name does not match SS_TRIAL_TASK.data (subject, trial and task "
-                "as integers, e.g. 31_5_1.data)"
+                f,
+                "file name does not match SS_TRIAL_TASK.data (subject, trial and task "
+                "as integers, e.g. 31_5_1.data)",
             )
         subj, trial, task = m.group(1), int(m.group(2)), int(m.group(3))
         if task not in CONDITIONS:
@@ -330,8 +367,11 @@ def walkway_vr_frame(
         "angle_reference": "previous movement direction (heading at a trial's first step)",
         "heading_convention": "degrees counter-clockwise from +x; heading = 90 - file heading",
         "step_len": {
-            "mean": float(sl.mean()), "median": float(np.median(sl)), "sd": float(sl.std()),
-            "min": float(sl.min()), "max": float(sl.max()),
+            "mean": float(sl.mean()),
+            "median": float(np.median(sl)),
+            "sd": float(sl.std()),
+            "min": float(sl.min()),
+            "max": float(sl.max()),
         },
         "obstacle_radius": OBSTACLE_RADIUS,
         "target_radius": TARGET_RADIUS,
@@ -391,6 +431,7 @@ def read_walkway_vr(
     """
     from modfit.formats.log import BehaviourLog, LogMeta
 
-    steps, meta = walkway_vr_frame(path, subjects=subjects, path_width=path_width,
-                                   path_lookahead=path_lookahead)
+    steps, meta = walkway_vr_frame(
+        path, subjects=subjects, path_width=path_width, path_lookahead=path_lookahead
+    )
     return BehaviourLog(steps, LogMeta(**meta), path=str(path))

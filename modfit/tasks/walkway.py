@@ -142,9 +142,22 @@ class WalkwayLayout:
 
 
 @numba.njit(cache=True)
-def walk_step_kernel(x, z, heading, turn, step_len, obstacles, obstacle_alive, targets,
-                     target_alive, waypoints, half_width, obstacle_radius, target_radius,
-                     remove_hit_obstacles):
+def walk_step_kernel(
+    x,
+    z,
+    heading,
+    turn,
+    step_len,
+    obstacles,
+    obstacle_alive,
+    targets,
+    target_alive,
+    waypoints,
+    half_width,
+    obstacle_radius,
+    target_radius,
+    remove_hit_obstacles,
+):
     """One step of the walker; removes collected litter (and hit obstacles if asked).
 
     Returns ``(x1, z1, heading1, n_obstacles_hit, n_litter_picked, on_path)``:
@@ -177,8 +190,20 @@ def walk_step_kernel(x, z, heading, turn, step_len, obstacles, obstacle_alive, t
 
 
 @numba.njit(cache=True)
-def observe_kernel(x, z, heading, obstacles, obstacle_alive, targets, target_alive, waypoints,
-                   half_width, lookahead, obstacle_radius, target_radius):
+def observe_kernel(
+    x,
+    z,
+    heading,
+    obstacles,
+    obstacle_alive,
+    targets,
+    target_alive,
+    waypoints,
+    half_width,
+    lookahead,
+    obstacle_radius,
+    target_radius,
+):
     """Every module's state and continuous view.
 
     Returns ``(states int64 [3], cont float64 [7])`` with ``cont`` =
@@ -379,8 +404,9 @@ class WalkwayTask(ModularTask):
             "path_lookahead": self.path_lookahead,
             "end_radius": self.end_radius,
             "remove_hit_obstacles": self.remove_hit_obstacles,
-            "active": None if self._given is None else
-            [n for n, a in zip(MODULE_NAMES, self._given, strict=True) if a],
+            "active": None
+            if self._given is None
+            else [n for n, a in zip(MODULE_NAMES, self._given, strict=True) if a],
             "gamma": self.gamma,
         }
         self._next_layout: WalkwayLayout | None = None
@@ -527,7 +553,8 @@ class WalkwayTask(ModularTask):
         self._obstacle_alive = np.ones(scene.obstacles.shape[0], dtype=bool)
         self._target_alive = np.ones(scene.targets.shape[0], dtype=bool)
         self._end_radius = (
-            max(scene.path_width / 2.0, self.step_len) if self.end_radius is None
+            max(scene.path_width / 2.0, self.step_len)
+            if self.end_radius is None
             else self.end_radius
         )
         self._done = False
@@ -540,9 +567,19 @@ class WalkwayTask(ModularTask):
         noise = float(rng.normal(0.0, math.sqrt(self.noise_var))) if self.noise_var > 0 else 0.0
         turn = float(self.turns[int(action)]) + noise
         x1, z1, h1, n_hit, n_got, on_path = walk_step_kernel(
-            self._x, self._z, self._h, turn, self.step_len, scene.obstacles,
-            self._obstacle_alive, scene.targets, self._target_alive, scene.waypoints,
-            scene.path_width / 2.0, scene.obstacle_radius, scene.target_radius,
+            self._x,
+            self._z,
+            self._h,
+            turn,
+            self.step_len,
+            scene.obstacles,
+            self._obstacle_alive,
+            scene.targets,
+            self._target_alive,
+            scene.waypoints,
+            scene.path_width / 2.0,
+            scene.obstacle_radius,
+            scene.target_radius,
             self.remove_hit_obstacles,
         )
         self._x, self._z, self._h = float(x1), float(z1), float(h1)
@@ -568,9 +605,18 @@ class WalkwayTask(ModularTask):
         scene = self.scene
         assert scene is not None
         return observe_kernel(
-            self._x, self._z, self._h, scene.obstacles, self._obstacle_alive, scene.targets,
-            self._target_alive, scene.waypoints, scene.path_width / 2.0, self.path_lookahead,
-            scene.obstacle_radius, scene.target_radius,
+            self._x,
+            self._z,
+            self._h,
+            scene.obstacles,
+            self._obstacle_alive,
+            scene.targets,
+            self._target_alive,
+            scene.waypoints,
+            scene.path_width / 2.0,
+            self.path_lookahead,
+            scene.obstacle_radius,
+            scene.target_radius,
         )
 
     def _obs(self) -> np.ndarray:

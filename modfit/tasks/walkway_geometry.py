@@ -121,8 +121,14 @@ ANGLE_CENTRES = _centres(ANGLE_EDGES, log_tail=False)
 PATH_ANGLE_CENTRES = _centres(PATH_ANGLE_EDGES, log_tail=False)
 """The centre of each of the path module's 21 angle bins, for plotting (degrees)."""
 
-for _a in (DIST_EDGES, ANGLE_EDGES, PATH_ANGLE_EDGES, DIST_CENTRES, ANGLE_CENTRES,
-           PATH_ANGLE_CENTRES):
+for _a in (
+    DIST_EDGES,
+    ANGLE_EDGES,
+    PATH_ANGLE_EDGES,
+    DIST_CENTRES,
+    ANGLE_CENTRES,
+    PATH_ANGLE_CENTRES,
+):
     _a.setflags(write=False)
 del _a
 
@@ -235,9 +241,14 @@ def nearest_path_kernel(x, z, heading_deg, waypoints, half_width, lookahead):
     if n == 1:
         dx = waypoints[0, 0] - x
         dz = waypoints[0, 1] - z
-        return (0, 0.0, math.sqrt(dx * dx + dz * dz) - half_width,
-                _rel_angle(x, z, heading_deg, waypoints[0, 0], waypoints[0, 1]),
-                waypoints[0, 0], waypoints[0, 1])
+        return (
+            0,
+            0.0,
+            math.sqrt(dx * dx + dz * dz) - half_width,
+            _rel_angle(x, z, heading_deg, waypoints[0, 0], waypoints[0, 1]),
+            waypoints[0, 0],
+            waypoints[0, 1],
+        )
     for k in range(n - 1):
         ax = waypoints[k, 0]
         az = waypoints[k, 1]
@@ -421,13 +432,15 @@ def nearest_object(pos, heading_deg: float, objects, radius: float, alive=None):
     """
     obj = np.asarray(objects, dtype=float).reshape(-1, 2)
     al = np.ones(obj.shape[0], dtype=bool) if alive is None else np.asarray(alive, dtype=bool)
-    k, d, a = nearest_object_kernel(float(pos[0]), float(pos[1]), float(heading_deg), obj, al,
-                                    float(radius))
+    k, d, a = nearest_object_kernel(
+        float(pos[0]), float(pos[1]), float(heading_deg), obj, al, float(radius)
+    )
     return int(k), float(d), float(a)
 
 
-def nearest_path_point(pos, heading_deg: float, waypoints, half_width: float = 0.0,
-                       lookahead: float = 0.0):
+def nearest_path_point(
+    pos, heading_deg: float, waypoints, half_width: float = 0.0, lookahead: float = 0.0
+):
     """The nearest point of the path polyline, as edge distance and signed angle.
 
     Parameters
@@ -458,8 +471,9 @@ def nearest_path_point(pos, heading_deg: float, waypoints, half_width: float = 0
         Signed angle to the (look-ahead) point.
     """
     wp = np.asarray(waypoints, dtype=float).reshape(-1, 2)
-    seg, s, d, a, _, _ = nearest_path_kernel(float(pos[0]), float(pos[1]), float(heading_deg), wp,
-                                             float(half_width), float(lookahead))
+    seg, s, d, a, _, _ = nearest_path_kernel(
+        float(pos[0]), float(pos[1]), float(heading_deg), wp, float(half_width), float(lookahead)
+    )
     return int(seg), float(s), float(d), float(a)
 
 
@@ -467,8 +481,9 @@ def segment_hits(p0, p1, objects, radius: float, alive=None) -> np.ndarray:
     """Boolean [K]: objects whose disc the straight step ``p0 -> p1`` touches."""
     obj = np.asarray(objects, dtype=float).reshape(-1, 2)
     al = np.ones(obj.shape[0], dtype=bool) if alive is None else np.asarray(alive, dtype=bool)
-    return segment_hits_kernel(float(p0[0]), float(p0[1]), float(p1[0]), float(p1[1]), obj, al,
-                               float(radius))
+    return segment_hits_kernel(
+        float(p0[0]), float(p0[1]), float(p1[0]), float(p1[1]), obj, al, float(radius)
+    )
 
 
 def distance_after_move(d, angle_deg, turn_deg, step_len: float):
