@@ -163,17 +163,14 @@ def _versions() -> dict[str, str]:
 
 def _atomic_write_text(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file and ``os.replace``."""
-    try:  # the shared helper, when the formats layer provides one
-        from modfit.formats.atomic import atomic_write  # type: ignore[import-not-found]
-    except ImportError:
+    try:  # the shared helper of the formats layer, when present
+        from modfit.formats.atomic import atomic_write
+    except ImportError:  # pragma: no cover - formats/ always has it today
         atomic_write = None
     if atomic_write is not None:
-        try:
-            with atomic_write(path, "w") as fh:  # pragma: no cover - depends on formats/
-                fh.write(text)
-            return
-        except TypeError:  # pragma: no cover - a different signature
-            pass
+        with atomic_write(path, "w") as fh:
+            fh.write(text)
+        return
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
