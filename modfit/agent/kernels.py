@@ -26,7 +26,7 @@ Order of one step (MODEL.md 2-5), the same in simulation and replay:
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from modfit.agent.config import (
     HP_ALPHA,
@@ -348,7 +348,7 @@ def replay_loglik(
     return total
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def replay_loglik_batch(
     HP, GAMMA, credit, terminal, reset_each, shared, n_actions, S, A, kalman_n,
     episode, active, states, actions, reward, own_r,
@@ -356,7 +356,7 @@ def replay_loglik_batch(
     """:func:`replay_loglik` for K parameter rows at once (parallel over rows)."""
     K = HP.shape[0]
     out = np.empty(K)
-    for k in prange(K):
+    for k in range(K):
         logp = np.empty(episode.shape[0])
         out[k] = replay_loglik(
             HP[k], GAMMA[k], credit, terminal, reset_each, shared, n_actions, S, A, kalman_n,

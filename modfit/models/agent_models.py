@@ -75,6 +75,9 @@ class AgentData:
     def n_obs(self) -> int:
         return self.replay.n_steps
 
+    def episode_index(self) -> np.ndarray:
+        return self.replay.episode
+
 
 @dataclass(frozen=True)
 class AgentModel:

@@ -1,0 +1,112 @@
+"""``modfit fit LOG``: fit a model to every subject of a behaviour log."""
+
+from __future__ import annotations
+
+import sys
+import warnings
+
+from modfit.cli.options import output_path, parse_assignments
+from modfit.errors import ModelSpecError, UserError
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "fit",
+        help="fit a model to a behaviour log",
+        description="Fit a model to every subject (and condition) of a behaviour log: "
+        "canonical CSV or MCAP, bimanual CSV, a plain bandit CSV (--columns) or a "
+        "walkway VR folder. Writes one row per subject and model, plus a JSON sidecar.",
+    )
+    p.add_argument("log", help="log file or folder")
+    p.add_argument("--task", default=None, help="the log's task (checked; 'bandit' reads a "
+                   "plain bandit CSV with --columns)")
+    p.add_argument("--model", default=None, help="model name (see 'modfit fit --list-models')")
+    p.add_argument("--list-models", action="store_true", help="list the models and exit")
+    p.add_argument("--format", default=None, help="override format detection")
+    p.add_argument("--columns", default=None,
+                   help="plain bandit CSV: subject=COL,episode=COL,choice=COL,reward=COL")
+    p.add_argument("--free", default=None, help="comma-separated parameters to estimate")
+    p.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
+                   help="hold a parameter at a value (repeatable)")
+    p.add_argument("--prior", action="append", default=[], metavar="NAME=DIST",
+                   help="prior for MAP, e.g. alpha='beta(2,2)' (repeatable; implies --method map)")
+    p.add_argument("--method", choices=("mle", "map"), default=None)
+    p.add_argument("--starts", type=int, default=5, help="optimiser starts per subject (5)")
+    p.add_argument("--hierarchical", action="store_true",
+                   help="empirical-Bayes EM with a Gaussian group prior")
+    p.add_argument("--by-condition", action="store_true", default=None,
+                   help="one fit per subject and condition")
+    p.add_argument("--certify", action="store_true",
+                   help="expert models: certify the weights with a convex program")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="FITS.csv")
+    p.add_argument("--force", action="store_true", help="replace an existing --out")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=run)
+
+
+def _read(args):
+    from modfit.formats import read_log
+
+    if args.task == "bandit" and (args.columns or args.format == "bandit-csv"):
+        from modfit.formats.bandit_csv import read_bandit_csv
+
+        return read_bandit_csv(args.log, columns=args.columns)
+    if args.columns:
+        raise UserError("--columns is for a plain bandit CSV: add --task bandit")
+    log = read_log(args.log, format=args.format)
+    if args.task and args.task != log.meta.task:
+        raise UserError(f"--task {args.task}: {args.log} holds a {log.meta.task!r} log")
+    return log
+
+
+def default_model(task: str) -> str:
+    return {
+        "bimanual": "bimanual-decomposed",
+        "bandit": "bandit",
+        "walkway-vr": "walkway-expert",
+    }.get(task, "modular")
+
+
+def run(args) -> int:
+    from modfit.fit import fit
+    from modfit.models.registry import get_model, model_names
+
+    if args.list_models:
+        for name in model_names():
+            m = get_model(name)
+            print(f"{name:22s} {m.description}")
+        return 0
+    out = output_path(args.out, args.force, suffixes=(".csv",))
+    if args.starts < 1:
+        raise UserError(f"--starts {args.starts}: expected at least 1")
+    log = _read(args)
+    model = args.model or default_model(log.meta.task)
+    free = [f.strip() for f in args.free.split(",") if f.strip()] if args.free else None
+    fixed = parse_assignments(args.fix, "--fix")
+    priors = parse_assignments(args.prior, "--prior", numeric=False)
+    method = args.method or ("map" if priors else "mle")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            result = fit(
+                log, model, free=free, fixed=fixed, priors=priors or None, method=method,
+                starts=args.starts, hierarchical=args.hierarchical, seed=args.seed,
+                by_condition=args.by_condition, progress=not args.no_progress,
+            )
+        except ModelSpecError as exc:
+            raise UserError(str(exc)) from exc
+    if args.certify:
+        from modfit.models.expert import certify_result
+
+        certify_result(result, log, get_model(model))
+    result.to_csv(out)
+    print(result.summary())
+    for w in {str(w.message) for w in caught}:
+        print(f"warning: {w}", file=sys.stderr)
+    if result.failed_:
+        print(f"{len(result.failed_)} fit(s) failed:", file=sys.stderr)
+        for subject, why in result.failed_.items():
+            print(f"  {subject}: {why}", file=sys.stderr)
+    print(f"wrote {out} and {out}.json")
+    return 0

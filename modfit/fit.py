@@ -1,0 +1,170 @@
+"""``modfit.fit``: fit a declared model to every subject of a behaviour log."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Sequence
+
+from modfit.errors import ModelSpecError, UserError
+from modfit.fitting.hierarchical import fit_hierarchical
+from modfit.fitting.optimize import fit_subjects
+from modfit.fitting.results import FitResult
+from modfit.models.registry import get_model
+
+
+def _as_log(log):
+    from modfit.formats import BehaviourLog, read_log
+
+    if isinstance(log, BehaviourLog):
+        return log
+    return read_log(log)
+
+
+def prepare_datasets(model, log, subjects: Sequence[str] | None = None, by_condition=None):
+    """``{key: data}`` for every subject (or subject and condition) of the log.
+
+    Returns the datasets, each key's ``(subject, condition)``, and the subjects
+    that could not be prepared with the reason.
+    """
+    subjects = list(subjects) if subjects is not None else log.subjects
+    missing = [s for s in subjects if s not in log.subjects]
+    if missing:
+        raise UserError(f"{log.path} has no subject(s) {missing}; it has {log.subjects[:10]}")
+    if by_condition is None:
+        by_condition = getattr(model, "fit_by_condition", False)
+    if by_condition and "condition" not in log.steps.columns:
+        raise UserError(f"a per-condition fit needs a 'condition' column; {log.path} has none")
+    datasets, keys, failed = {}, {}, {}
+    for s in subjects:
+        parts = [(s, None, log)]
+        if by_condition:
+            sub = log.subset([s])
+            parts = [
+                (s, str(c), _condition_log(sub, c))
+                for c in sorted(sub.steps["condition"].astype(str).unique())
+            ]
+        for subject, cond, part in parts:
+            key = subject if cond is None else f"{subject}@{cond}"
+            try:
+                datasets[key] = model.prepare(part, subject)
+            except (ModelSpecError, ValueError) as exc:
+                failed[key] = str(exc)
+            keys[key] = (subject, cond)
+    return datasets, keys, failed
+
+
+def _condition_log(log, condition):
+    from modfit.formats import BehaviourLog
+
+    steps = log.steps[log.steps["condition"].astype(str) == str(condition)]
+    return BehaviourLog(steps.reset_index(drop=True), log.meta, path=log.path, validate=False)
+
+
+def fit(
+    log,
+    model: str = "modular",
+    *,
+    free: Sequence[str] | None = None,
+    fixed: dict | None = None,
+    priors: dict | None = None,
+    method: str = "mle",
+    starts: int = 5,
+    hierarchical: bool = False,
+    seed: int | None = 0,
+    subjects: Sequence[str] | None = None,
+    by_condition: bool | None = None,
+    progress: bool = True,
+    map_fn: Callable = map,
+) -> FitResult:
+    """Fit ``model`` to each subject of ``log``.
+
+    Parameters
+    ----------
+    log : BehaviourLog or path
+        Any log :func:`modfit.formats.read_log` reads.
+    model : str
+        A model name (``modfit.models.registry.model_names()``).
+    free : list of str, optional
+        Parameters to estimate (default: the model's ``default_free``).
+    fixed : dict, optional
+        Parameters held at given values.
+    priors : dict, optional
+        ``{name: prior}`` for MAP fits (text such as ``"beta(2, 2)"``).
+    method : {"mle", "map"}
+        Maximum likelihood or posterior mode.
+    starts : int
+        Optimiser starts per subject (the first at the defaults).
+    hierarchical : bool
+        Empirical-Bayes EM with a Gaussian group prior (transformed space).
+    seed : int
+        Root seed of the random starts (one child seed per subject).
+    subjects : list of str, optional
+        Fit only these subjects.
+    by_condition : bool, optional
+        One fit per subject and condition (default: the model's choice, e.g.
+        the walkway expert model fits each instructed condition separately).
+    progress : bool
+        Progress bar over subjects.
+    map_fn : callable
+        ``map`` or an executor's ``map`` to fit subjects in parallel.
+
+    Returns
+    -------
+    FitResult
+        ``params_``, ``bse_``, ``loglik_``, ``bic_``, ``subjects_`` and
+        ``summary()``; subjects that could not be fitted are in ``failed_``.
+    """
+    log = _as_log(log)
+    m = get_model(model) if isinstance(model, str) else model
+    m.check_log(log)
+    fixed = dict(fixed or {})
+    if free is None:
+        free = [p for p in m.default_free if p not in fixed]
+    spec = m.spec()
+    for name in list(free) + list(fixed) + list(priors or {}):
+        spec.index(name)
+    datasets, keys, failed = prepare_datasets(m, log, subjects, by_condition)
+    if not datasets:
+        raise UserError(
+            f"no subject of {log.path} can be fitted with {m.name!r}: "
+            + "; ".join(f"{k}: {v}" for k, v in failed.items())
+        )
+    if hierarchical:
+        result = fit_hierarchical(
+            spec, datasets, free=free, fixed=fixed, starts=starts, seed=seed,
+            map_fn=map_fn, progress=progress,
+        )
+    else:
+        result = fit_subjects(
+            spec, datasets, free=free, fixed=fixed, priors=priors, method=method,
+            starts=starts, seed=seed, map_fn=map_fn, progress=progress,
+        )
+    return _relabel(result, keys, failed, m, log)
+
+
+def _relabel(result: FitResult, keys: dict, failed: dict, model, log) -> FitResult:
+    """Give each fit its subject and condition; add the subjects that failed early."""
+    from modfit.fitting.results import SubjectFit
+
+    fits = []
+    for f in result.fits:
+        subject, cond = keys.get(str(f.subject), (f.subject, f.condition))
+        fits.append(dataclasses.replace(f, subject=subject, condition=cond))
+    for key, why in failed.items():
+        subject, cond = keys[key]
+        fits.append(
+            SubjectFit.failed(
+                subject, model.name, result.method, result.names, result.free, why,
+                condition=cond,
+            )
+        )
+    settings = dict(result.settings_)
+    settings.update(log=str(log.path), task=log.meta.task, model_kind=model.kind)
+    out = FitResult(
+        fits, model=result.model, method=result.method, names=result.names,
+        free=result.free, settings=settings,
+    )
+    for attr in ("group_",):
+        if hasattr(result, attr):
+            setattr(out, attr, getattr(result, attr))
+    return out

@@ -1,0 +1,168 @@
+"""Reader of a plain bandit CSV (one row per trial) with the user's own column names.
+
+``read_bandit_csv(path, columns={"subject": "id", "choice": "arm", "reward": "win"})``
+maps the user's columns onto the canonical log of one module, ``choice``, with
+one state and as many actions as there are choice labels. ``episode`` (a block
+or session column) is optional; without it each subject is one episode.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pandas as pd
+
+from modfit.agent.spec import ModuleSpec
+from modfit.errors import LogFormatError
+from modfit.formats.log import BehaviourLog, LogMeta
+
+ROLES = ("subject", "episode", "choice", "reward")
+REQUIRED_ROLES = ("subject", "choice", "reward")
+
+
+def parse_columns(text: str | dict | None) -> dict[str, str]:
+    """``"subject=id,choice=arm,reward=win"`` -> ``{"subject": "id", ...}``."""
+    if text is None:
+        return {r: r for r in REQUIRED_ROLES}
+    if isinstance(text, dict):
+        mapping = dict(text)
+    else:
+        mapping = {}
+        for part in str(text).split(","):
+            role, sep, col = part.partition("=")
+            if not sep or not role.strip() or not col.strip():
+                raise LogFormatError("--columns", f"{part!r}: expected ROLE=COLUMN")
+            mapping[role.strip()] = col.strip()
+    unknown = sorted(set(mapping) - set(ROLES))
+    if unknown:
+        raise LogFormatError(
+            "--columns", f"unknown role(s) {unknown}; roles: {', '.join(ROLES)}"
+        )
+    for role in REQUIRED_ROLES:
+        mapping.setdefault(role, role)
+    return mapping
+
+
+def read_bandit_csv(path: str | os.PathLike, *, columns=None) -> BehaviourLog:
+    """Read a plain bandit CSV as a one-module canonical log.
+
+    Parameters
+    ----------
+    path : path
+        A CSV file with a header row.
+    columns : dict or str, optional
+        Role -> column name for ``subject``, ``choice``, ``reward`` and the
+        optional ``episode``; default: columns named after the roles.
+    """
+    path = str(path)
+    mapping = parse_columns(columns)
+    try:
+        raw = pd.read_csv(path, dtype=str, keep_default_na=False)
+    except FileNotFoundError:
+        raise LogFormatError(path, "no such file") from None
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise LogFormatError(path, f"not a readable CSV file ({exc})") from None
+    missing = [f"{r}={c}" for r, c in mapping.items() if c not in raw.columns]
+    if missing:
+        raise LogFormatError(
+            path,
+            f"columns not found: {', '.join(missing)}; the file has {', '.join(raw.columns)}",
+        )
+    notes: list[str] = []
+    for role, col in mapping.items():
+        empty = np.flatnonzero(raw[col].str.strip().to_numpy() == "")
+        if empty.size:
+            raise LogFormatError(
+                path, f"empty {role} value", row=int(empty[0]) + 2, field=col
+            )
+    subject = raw[mapping["subject"]].astype(str).to_numpy()
+    codes, labels = _choice_codes(raw[mapping["choice"]], path, mapping["choice"], notes)
+    reward = pd.to_numeric(raw[mapping["reward"]], errors="coerce").to_numpy(float)
+    bad = np.flatnonzero(~np.isfinite(reward))
+    if bad.size:
+        raise LogFormatError(
+            path, f"expected a number, got {raw[mapping['reward']].iloc[bad[0]]!r}",
+            row=int(bad[0]) + 2, field=mapping["reward"],
+        )
+    order = pd.unique(subject)
+    rank = {s: i for i, s in enumerate(order)}
+    subj_rank = np.array([rank[s] for s in subject])
+    if np.any(np.diff(subj_rank) < 0):
+        row = int(np.flatnonzero(np.diff(subj_rank) < 0)[0]) + 3
+        raise LogFormatError(path, "a subject's rows must be contiguous", row=row,
+                             field=mapping["subject"])
+    if "episode" in mapping:
+        ep_raw = raw[mapping["episode"]].to_numpy()
+        episode = np.zeros(len(raw), dtype=np.int64)
+        for s in order:
+            idx = np.flatnonzero(subject == s)
+            names = pd.unique(ep_raw[idx])
+            num = {n: i for i, n in enumerate(names)}
+            episode[idx] = [num[v] for v in ep_raw[idx]]
+            if np.any(np.diff(episode[idx]) < 0):
+                row = int(idx[np.flatnonzero(np.diff(episode[idx]) < 0)[0] + 1]) + 2
+                raise LogFormatError(path, "an episode's rows must be contiguous", row=row,
+                                     field=mapping["episode"])
+    else:
+        episode = np.zeros(len(raw), dtype=np.int64)
+    starts = np.ones(len(raw), dtype=bool)
+    starts[1:] = (subject[1:] != subject[:-1]) | (episode[1:] != episode[:-1])
+    idx = np.arange(len(raw))
+    step = idx - np.maximum.accumulate(np.where(starts, idx, 0))
+    steps = pd.DataFrame(
+        {
+            "subject": subject,
+            "episode": episode,
+            "step": step,
+            "active": "choice",
+            "action": codes,
+            "reward": reward,
+            "state_choice": pd.array(np.zeros(len(raw), dtype=np.int64), dtype="Int64"),
+        }
+    )
+    used = set(mapping.values())
+    for col in raw.columns:
+        if col not in used:
+            steps[f"info_{col}"] = raw[col].to_numpy()
+    meta = LogMeta(
+        task="bandit",
+        modules=(ModuleSpec("choice", 1, len(labels)),),
+        shared_actions=True,
+        settings={"columns": mapping, "choice_labels": [str(x) for x in labels]},
+        source=f"bandit-csv:{path}",
+        notes=tuple(notes),
+    )
+    return BehaviourLog(steps, meta, path=path)
+
+
+def _choice_codes(col: pd.Series, path: str, name: str, notes: list[str]):
+    values = col.str.strip().to_numpy()
+    labels = sorted(pd.unique(values), key=_label_key)
+    if len(labels) < 2:
+        raise LogFormatError(
+            path, f"only one choice label ({labels[0]!r}): a bandit needs at least two arms",
+            field=name,
+        )
+    as_int = [_as_int(x) for x in labels]
+    if all(v is not None for v in as_int) and as_int == list(range(len(labels))):
+        return np.array([_as_int(v) for v in values], dtype=np.int64), labels
+    code = {label: i for i, label in enumerate(labels)}
+    notes.append(
+        f"{name}: labels mapped in sorted order: "
+        + ", ".join(f"{label!r} -> {i}" for label, i in code.items())
+    )
+    return np.array([code[v] for v in values], dtype=np.int64), labels
+
+
+def _as_int(x: str):
+    try:
+        f = float(x)
+    except ValueError:
+        return None
+    return int(f) if f.is_integer() else None
+
+
+def _label_key(x: str):
+    v = _as_int(x)
+    return (0, v, "") if v is not None else (1, 0, x)
