@@ -185,7 +185,9 @@ def trajectory_frame(
         starts = d.episode_starts()
         idx = np.arange(T)
         step = idx - np.maximum.accumulate(np.where(starts, idx, 0))
-    active_str = np.array(["|".join(n for n, a in zip(names, row) if a) for row in d.active])
+    active_str = np.array(
+        ["|".join(n for n, a in zip(names, row, strict=True) if a) for row in d.active]
+    )
     cols: dict[str, object] = {
         "subject": np.full(T, str(subject), dtype=object),
         "episode": d.episode,
@@ -283,7 +285,7 @@ def simulate_log(
     seeds = child_seeds(seed, n_subjects)
     task = None
     for subject, seq in tqdm(
-        list(zip(subjects, seeds)), desc=f"simulate {task_name}", disable=not progress
+        list(zip(subjects, seeds, strict=True)), desc=f"simulate {task_name}", disable=not progress
     ):
         task = make_task(task_name, **task_settings)
         values = {**TASK_AGENT_DEFAULTS.get(task_name, {}), **(params or {})}

@@ -39,9 +39,13 @@ class ReferenceAgent:
 
     def reset(self) -> None:
         c = self.config
-        self.Q = [np.full((s, a), c.q0) for s, a in zip(self.n_states, self.n_actions)]
-        self.rhat = [np.full((s, a), c.r0) for s, a in zip(self.n_states, self.n_actions)]
-        self.var = [np.full((s, a), c.p0) for s, a in zip(self.n_states, self.n_actions)]
+        self.Q = [np.full((s, a), c.q0) for s, a in zip(self.n_states, self.n_actions, strict=True)]
+        self.rhat = [
+            np.full((s, a), c.r0) for s, a in zip(self.n_states, self.n_actions, strict=True)
+        ]
+        self.var = [
+            np.full((s, a), c.p0) for s, a in zip(self.n_states, self.n_actions, strict=True)
+        ]
         self.entries = [
             (i, s, a)
             for i in range(self.M)
@@ -73,7 +77,7 @@ class ReferenceAgent:
             first = next(i for i in range(self.M) if active[i])
             return math.log(probs[0][actions[first]])
         mods = [i for i in range(self.M) if active[i]]
-        return sum(math.log(p[actions[i]]) for p, i in zip(probs, mods))
+        return sum(math.log(p[actions[i]]) for p, i in zip(probs, mods, strict=True))
 
     def act(self, states, active, rng) -> tuple[np.ndarray, float]:
         """Sample the action(s): one ``rng.random()`` per softmax, as the kernel."""
@@ -87,7 +91,7 @@ class ReferenceAgent:
             actions[mods] = a
             return actions, math.log(probs[0][a])
         logp = 0.0
-        for p, i in zip(probs, mods):
+        for p, i in zip(probs, mods, strict=True):
             a = _draw(p, rng.random())
             actions[i] = a
             logp += math.log(p[a])
@@ -170,7 +174,7 @@ def schedule_softmax(V, n_choose: int, temp: float, rng) -> np.ndarray:
         weights = [math.exp(V[i] / temp - top) for i in remaining]
         u = rng.random() * sum(weights)
         acc = 0.0
-        for i, w in zip(remaining, weights):
+        for i, w in zip(remaining, weights, strict=True):
             pick = i
             acc += w
             if u < acc:
@@ -190,8 +194,12 @@ def reference_loglik(config: AgentConfig, n_states, n_actions, shared: bool, dat
         last = t == T - 1 or data.episode[t + 1] != data.episode[t]
         total += agent.logprob(data.states[t], data.actions[t], data.active[t])
         agent.learn(
-            data.states[t], data.actions[t], data.active[t], data.reward[t],
-            data.module_rewards[t], last,
+            data.states[t],
+            data.actions[t],
+            data.active[t],
+            data.reward[t],
+            data.module_rewards[t],
+            last,
         )
     return total
 
