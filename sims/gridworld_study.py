@@ -1,0 +1,202 @@
+"""Study 1 of the chapter (sec. 6.1, figs. 3-4): ten gridworld agents, separate actions.
+
+Ten agents, each on its own 5x5 grid (Sutton & Barto's example 3.5 with
+rewards 20 and 10), see only the summed reward of the 3 to 7 agents active in
+each 30-step episode. Compared: fixed credit-assignment rates ``beta``, the
+variance-weighted rate (eq. 20, ``credit="variance"``) and the full Kalman
+filter over all agents' reward entries (``credit="kalman"``).
+
+Recorded per repetition: every episode's summed reward and per-agent reward
+and active set; the RMS error between each agent's learned ``Q`` and the
+optimal ``Q*`` of its own MDP (value iteration on ``task.module_mdp``) and
+between its ``rhat`` and the MDP's true rewards, every ``checkpoint_every``
+episodes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from modfit.agent.config import AgentConfig
+from modfit.tasks.registry import make_task
+from modfit.tasks.value_iteration import value_iteration
+from sims.common import resolve, run_jobs
+
+#: The study's settings: the chapter's values, modfit's choices, quick overrides.
+SETTINGS: dict[str, dict] = {
+    "chapter": {
+        "n_agents": 10,
+        "grid": "5x5, moves N/E/S/W, wall -1, special cells 20 and 10",
+        "reward_a": 20.0,
+        "reward_b": 10.0,
+        "wall_penalty": -1.0,
+        "episode_len": 30,
+        "min_active": 3,
+        "max_active": 7,
+        "gamma": 0.9,
+        "alpha": 0.1,
+        "betas": [0.01, 0.1, 0.2, 0.4, 0.8],
+        "credit_rules": ["fixed", "variance", "kalman"],
+    },
+    "modfit": {
+        "tau": 0.5,
+        "episode_end": "truncate",
+        "q0": 0.0,
+        "r0": 0.0,
+        "variance_p0": 10.0,
+        "variance_sigma_obs2": 1.0,
+        "variance_q": 0.01,
+        "kalman_p0": 10.0,
+        "kalman_sigma_obs2": 1.0,
+        "kalman_q": 0.0,
+        "n_episodes": 3000,
+        "n_reps": 5,
+        "checkpoint_every": 50,
+        "workers": 2,
+    },
+    "quick": {
+        "n_episodes": 300,
+        "n_reps": 2,
+        "checkpoint_every": 25,
+        "workers": 1,
+    },
+}
+
+
+def conditions(s: dict) -> list[tuple[str, dict]]:
+    """``(name, agent settings)`` of every compared learner."""
+    out = [(f"beta{b:g}", {"credit": "fixed", "beta": float(b)}) for b in s["betas"]]
+    if "variance" in s["credit_rules"]:
+        out.append(
+            (
+                "variance",
+                {
+                    "credit": "variance",
+                    "p0": s["variance_p0"],
+                    "sigma_obs2": s["variance_sigma_obs2"],
+                    "q": s["variance_q"],
+                },
+            )
+        )
+    if "kalman" in s["credit_rules"]:
+        out.append(
+            (
+                "kalman",
+                {
+                    "credit": "kalman",
+                    "p0": s["kalman_p0"],
+                    "sigma_obs2": s["kalman_sigma_obs2"],
+                    "q": s["kalman_q"],
+                },
+            )
+        )
+    return out
+
+
+def make_study_task(s: dict):
+    """The gridworld with the study's settings."""
+    return make_task(
+        "gridworld",
+        n_agents=s["n_agents"],
+        episode_len=s["episode_len"],
+        min_active=s["min_active"],
+        max_active=s["max_active"],
+        reward_a=s["reward_a"],
+        reward_b=s["reward_b"],
+        wall_penalty=s["wall_penalty"],
+        gamma=s["gamma"],
+    )
+
+
+def agent_config(s: dict, agent: dict) -> AgentConfig:
+    """The study's AgentConfig for one condition."""
+    return AgentConfig(
+        alpha=s["alpha"],
+        tau=s["tau"],
+        gamma=s["gamma"],
+        episode_end=s["episode_end"],
+        q0=s["q0"],
+        r0=s["r0"],
+        scheduler="given",
+        **agent,
+    )
+
+
+def simulate(settings: dict, agent: dict, seed: int, rep: int) -> dict[str, np.ndarray]:
+    """One repetition of one condition (a job of :func:`run`)."""
+    from sims.fast_loop import run_fast
+
+    s = settings
+    task = make_study_task(s)
+    P, R = task.module_mdp(0)
+    q_star = value_iteration(P, R, s["gamma"])
+    ckpt, q_rms, r_rms = [], [], []
+
+    def on_checkpoint(episode, ag):
+        Q = ag.Q[:, :25, :4]
+        Rh = ag.R[:, :25, :4]
+        ckpt.append(episode)
+        q_rms.append(np.sqrt(((Q - q_star) ** 2).mean(axis=(1, 2))))
+        r_rms.append(np.sqrt(((Rh - R) ** 2).mean(axis=(1, 2))))
+
+    seq = np.random.SeedSequence(seed, spawn_key=(rep,))
+    run = run_fast(
+        task, agent_config(s, agent), s["n_episodes"], seq,
+        checkpoint_every=s["checkpoint_every"], on_checkpoint=on_checkpoint,
+    )
+    return {
+        "reward": run.reward,
+        "module_reward": run.module_reward,
+        "active": run.active,
+        "steps": run.steps,
+        "checkpoints": np.asarray(ckpt),
+        "q_rms": np.asarray(q_rms),
+        "r_rms": np.asarray(r_rms),
+        "q_star_max": np.asarray(q_star.max()),
+    }
+
+
+def run(
+    settings: dict | None = None,
+    out_dir=".",
+    quick: bool = False,
+    seed: int = 0,
+    progress: bool = True,
+) -> dict:
+    """Run (or resume) every condition and repetition of the study.
+
+    Parameters
+    ----------
+    settings : dict, optional
+        A ``SETTINGS``-shaped dict (default: this module's) or a flat one.
+    out_dir : path
+        Output folder; repetitions go to ``out_dir/runs/``.
+    quick : bool
+        Apply the quick overrides.
+    seed : int
+        Root seed; repetition ``r`` uses ``SeedSequence(seed).spawn(n)[r]``.
+    progress : bool
+        Show a progress bar.
+
+    Returns
+    -------
+    dict
+        ``settings`` (flat), ``conditions`` (names) and ``results``:
+        ``{condition: {name: ndarray stacked over repetitions}}``.
+    """
+    s = resolve(SETTINGS if settings is None else settings, quick)
+    conds = conditions(s)
+    sim_keys = {k: v for k, v in s.items() if k not in ("workers",)}
+    jobs = [
+        (f"gridworld_{name}_rep{r}", {"settings": sim_keys, "agent": agent, "seed": seed, "rep": r})
+        for name, agent in conds
+        for r in range(s["n_reps"])
+    ]
+    done = run_jobs(
+        simulate, jobs, out_dir, workers=s["workers"], progress=progress, desc="gridworld"
+    )
+    results = {}
+    for name, _ in conds:
+        reps = [done[f"gridworld_{name}_rep{r}"] for r in range(s["n_reps"])]
+        results[name] = {k: np.stack([rep[k] for rep in reps]) for k in reps[0]}
+    return {"settings": s, "conditions": [c for c, _ in conds], "results": results}
