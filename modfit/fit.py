@@ -119,8 +119,8 @@ def fit(
     m.check_log(log)
     fixed = dict(fixed or {})
     if free is None:
-        free = [p for p in m.default_free if p not in fixed]
-    spec = m.spec()
+        free = [p for p in m.default_free_for(log.meta) if p not in fixed]
+    spec = m.spec(log.meta)
     for name in list(free) + list(fixed) + list(priors or {}):
         spec.index(name)
     datasets, keys, failed = prepare_datasets(m, log, subjects, by_condition)

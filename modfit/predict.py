@@ -36,7 +36,7 @@ def predict(log, fits: pd.DataFrame, model: str | None = None) -> pd.DataFrame:
     m = get_model(model)
     by_condition = "condition" in rows and rows["condition"].notna().any()
     datasets, keys, failed = prepare_datasets(m, log, None, by_condition)
-    names_p = m.spec().names
+    names_p = m.spec(log.meta).names
     out = []
     for key, data in datasets.items():
         subject, cond = keys[key]

@@ -180,8 +180,11 @@ class AgentModel:
             subject=subject,
         )
 
-    def spec(self) -> ModelSpec:
-        """The likelihood as a :class:`~modfit.models.ModelSpec`."""
+    def default_free_for(self, meta=None) -> tuple[str, ...]:
+        return self.default_free
+
+    def spec(self, meta=None) -> ModelSpec:
+        """The likelihood as a :class:`~modfit.models.ModelSpec` (any log's modules)."""
         params = self.parameters()
         names = [p.name for p in params]
         base_cfg = self.config()

@@ -1,0 +1,82 @@
+"""Compiled likelihood of the expert (non-learning) modular model, MODEL.md section 6.
+
+Utility of candidate action ``a`` at step ``t``::
+
+    U[t, a] = sum_{m active} w_m * u_m * gamma_m ** D[t, m, a] + kappa * cos(turn_a)
+
+with ``D`` the module's distance to its object after the action (NaN when
+the module has no object: no contribution), ``u_m = +1`` (approach) or ``-1``
+(avoid), and ``kappa`` a heading-persistence weight. ``P(a) = softmax(U)``:
+the temperature is fixed at 1, so weights are in units of the temperature
+(the identifiability convention). The plain-Python reference of each kernel is
+in :mod:`modfit.likelihood.expert_reference`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def expert_utilities(w, log_gamma, sign, kappa, D, active_t, costurn, t, out):
+    """``U[t, :]`` into ``out``."""
+    M = D.shape[1]
+    A = D.shape[2]
+    for a in range(A):
+        out[a] = kappa * costurn[a]
+    for m in range(M):
+        if active_t[m]:
+            c = w[m] * sign[m]
+            for a in range(A):
+                d = D[t, m, a]
+                if d == d:  # not NaN
+                    out[a] += c * np.exp(d * log_gamma[m])
+
+
+@njit(cache=True)
+def _logsumexp(u):
+    m = u[0]
+    for a in range(1, u.shape[0]):
+        if u[a] > m:
+            m = u[a]
+    s = 0.0
+    for a in range(u.shape[0]):
+        s += np.exp(u[a] - m)
+    return m + np.log(s)
+
+
+@njit(cache=True)
+def expert_step_logp(w, log_gamma, sign, kappa, D, active, costurn, actions, logp_out):
+    """Per-step log-probability of the observed actions; returns their sum."""
+    T = D.shape[0]
+    u = np.empty(D.shape[2])
+    total = 0.0
+    for t in range(T):
+        expert_utilities(w, log_gamma, sign, kappa, D, active[t], costurn, t, u)
+        lp = u[actions[t]] - _logsumexp(u)
+        logp_out[t] = lp
+        total += lp
+    return total
+
+
+@njit(cache=True)
+def latent_episode_loglik(w, log_gamma, sign, kappa, D, sets, costurn, actions, episode, n_ep):
+    """``L[e, z]``: log-likelihood of episode ``e``'s actions if set ``z`` were active."""
+    T = D.shape[0]
+    Z = sets.shape[0]
+    L = np.zeros((n_ep, Z))
+    u = np.empty(D.shape[2])
+    for z in range(Z):
+        for t in range(T):
+            expert_utilities(w, log_gamma, sign, kappa, D, sets[z], costurn, t, u)
+            L[episode[t], z] += u[actions[t]] - _logsumexp(u)
+    return L
+
+
+def latent_loglik(L: np.ndarray, log_prior: np.ndarray) -> tuple[float, np.ndarray]:
+    """Marginal log-likelihood over active sets and the per-episode posterior."""
+    joint = L + log_prior[None, :]
+    top = joint.max(axis=1, keepdims=True)
+    norm = top[:, 0] + np.log(np.exp(joint - top).sum(axis=1))
+    return float(norm.sum()), np.exp(joint - norm[:, None])

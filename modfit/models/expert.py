@@ -1,0 +1,362 @@
+"""Expert (non-learning) modular models of walking: modular inverse RL, MODEL.md section 6.
+
+People who already know the task are modelled by fixed module values
+``Q(s, a) = sum_m w_m * u_m * gamma_m ** d_m(s, a)`` (Rothkopf & Ballard 2013,
+Biol. Cybern.; Zhang et al. 2018), with ``d_m(s, a)`` the module's distance to
+its object after candidate action ``a`` (law of cosines from the distance and
+angle in the log), ``u = -1`` for obstacles and ``+1`` otherwise. modfit adds
+a heading-persistence weight ``kappa`` (utility ``kappa * cos(turn)``): walking
+samples are ~0.2 m apart, so a model without it cannot beat "keep going".
+
+Identifiability convention: the softmax temperature is fixed at 1, so the
+weights are in units of the temperature.
+
+Which modules are active:
+
+- ``modules="all"`` (default, as Zhang et al.): every module with an object in
+  the scene contributes, in every condition, and the weights are fitted per
+  subject and condition (the weights show what the instruction changes);
+- ``latent=True``: the active set of each episode (trial) is not given but
+  inferred, from the sets containing the path module, under a uniform prior;
+  one fit per subject over all its trials, with the posterior over sets per
+  trial reported (:func:`latent_posteriors`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from itertools import combinations
+
+import numpy as np
+import pandas as pd
+
+from modfit.errors import ModelSpecError
+from modfit.likelihood import expert as kernels
+from modfit.models.parameters import Parameter
+from modfit.models.spec import ModelSpec
+
+DEFAULT_RADII = {"obstacle": 0.1753, "target": 0.2134, "litter": 0.2134}
+DEFAULT_PATH_WIDTH = 0.8
+DEFAULT_LOOKAHEAD = 0.5
+
+
+def module_sign(name: str) -> float:
+    """``u_m``: -1 for modules that avoid their object, +1 for those that approach it."""
+    return -1.0 if name.startswith("obstacle") else 1.0
+
+
+def distances_after_turns(
+    d_edge,
+    angle_deg,
+    turns_deg,
+    step_len,
+    *,
+    radius=0.0,
+    path=False,
+    half_width=DEFAULT_PATH_WIDTH / 2,
+    lookahead=DEFAULT_LOOKAHEAD,
+):
+    """``D[T, A]``: edge distance to a module's object after each candidate turn.
+
+    The object is a point at polar ``(centre distance, angle)`` from the walker
+    (angle relative to the walking direction). For an object of radius ``r``
+    the centre distance is ``d_edge + r``; for the path module it is the
+    distance to the look-ahead point, ``sqrt((d_edge + half_width)^2 +
+    lookahead^2)`` (the nearest path point is ``d_edge + half_width`` to the
+    side, the look-ahead point ``lookahead`` further along). After a step of
+    ``step_len`` in direction ``turn`` the distance follows the law of cosines;
+    it is floored at 0. NaN (no object) stays NaN.
+    """
+    d_edge = np.asarray(d_edge, dtype=float)[:, None]
+    angle = np.radians(np.asarray(angle_deg, dtype=float))[:, None]
+    turns = np.radians(np.asarray(turns_deg, dtype=float))[None, :]
+    if path:
+        centre = np.sqrt(np.maximum(d_edge + half_width, 0.0) ** 2 + lookahead**2)
+        r = 0.0
+    else:
+        centre = np.maximum(d_edge + radius, 0.0)
+        r = radius
+    d2 = centre**2 + step_len**2 - 2.0 * centre * step_len * np.cos(angle - turns)
+    return np.maximum(np.sqrt(np.maximum(d2, 0.0)) - r, 0.0)
+
+
+@dataclass
+class ExpertData:
+    """One subject's (or subject-condition's) steps as the expert kernels read them."""
+
+    D: np.ndarray  # [T, M, A]
+    active: np.ndarray  # [T, M] bool
+    actions: np.ndarray  # [T] int64
+    episode: np.ndarray  # [T] int64, 0.. within this data
+    turns: np.ndarray  # [A] degrees
+    modules: tuple[str, ...]
+    instructed: np.ndarray  # [T, M] bool: the log's active sets
+    subject: str = ""
+    frame: pd.DataFrame | None = field(default=None, repr=False)
+
+    @property
+    def n_obs(self) -> int:
+        return int(self.actions.shape[0])
+
+    def episode_index(self) -> np.ndarray:
+        return self.episode
+
+
+def geometry_settings(meta) -> dict:
+    s = dict(meta.settings)
+    turns = s.get("candidate_turns_deg", s.get("turns"))
+    if turns is None:
+        raise ModelSpecError(
+            "the expert model needs the candidate turns in the log's settings "
+            "('candidate_turns_deg' or 'turns')"
+        )
+    step = s.get("step_len", 0.2)
+    if isinstance(step, dict):
+        step = step.get("median", 0.2)
+    return {
+        "turns": np.asarray(turns, dtype=float),
+        "step_len": float(step),
+        "half_width": float(s.get("path_width", DEFAULT_PATH_WIDTH)) / 2,
+        "lookahead": float(s.get("path_lookahead", DEFAULT_LOOKAHEAD)),
+        "radii": {
+            "obstacle": float(s.get("obstacle_radius", DEFAULT_RADII["obstacle"])),
+            "target": float(s.get("target_radius", DEFAULT_RADII["target"])),
+            "litter": float(s.get("target_radius", DEFAULT_RADII["litter"])),
+        },
+    }
+
+
+def features(frame: pd.DataFrame, modules, geo: dict) -> np.ndarray:
+    """``D[T, M, A]`` from the log's ``info_d_<m>`` and ``info_angle_<m>`` columns."""
+    T, A = len(frame), len(geo["turns"])
+    D = np.full((T, len(modules), A), np.nan)
+    for j, m in enumerate(modules):
+        dcol, acol = f"info_d_{m}", f"info_angle_{m}"
+        if dcol not in frame or acol not in frame:
+            raise ModelSpecError(
+                f"the expert model needs columns {dcol} and {acol} (distance and angle to the "
+                f"nearest {m} object)"
+            )
+        D[:, j, :] = distances_after_turns(
+            frame[dcol].to_numpy(float),
+            frame[acol].to_numpy(float),
+            geo["turns"],
+            geo["step_len"],
+            radius=geo["radii"].get(m, 0.0),
+            path=(m == "path"),
+            half_width=geo["half_width"],
+            lookahead=geo["lookahead"],
+        )
+    return D
+
+
+@dataclass(frozen=True)
+class ExpertModel:
+    """An expert modular model of walking, declared as data."""
+
+    name: str
+    description: str
+    persistence: bool = True
+    latent: bool = False
+    modules: str = "all"
+    kind: str = "expert"
+    tasks: tuple[str, ...] = ("walkway", "walkway-vr")
+
+    @property
+    def fit_by_condition(self) -> bool:
+        return not self.latent
+
+    def module_names(self, meta) -> tuple[str, ...]:
+        return tuple(meta.module_names)
+
+    def parameters_for(self, meta) -> tuple[Parameter, ...]:
+        params = []
+        for m in self.module_names(meta):
+            params.append(
+                Parameter(f"w_{m}", 0.0, 50.0, 1.0, "gamma(2, 2)", f"reward weight of {m}")
+            )
+        for m in self.module_names(meta):
+            params.append(
+                Parameter(f"gamma_{m}", 0.01, 0.99, 0.5, "beta(2, 2)", f"discount of {m}")
+            )
+        default_kappa = 1.0 if self.persistence else 0.0
+        params.append(
+            Parameter("kappa", 0.0, 50.0, default_kappa, "gamma(2, 2)", "heading persistence")
+        )
+        return tuple(params)
+
+    def default_free_for(self, meta) -> tuple[str, ...]:
+        names = [p.name for p in self.parameters_for(meta)]
+        return tuple(n for n in names if self.persistence or n != "kappa")
+
+    def check_log(self, log) -> None:
+        if log.meta.task not in self.tasks:
+            raise ModelSpecError(
+                f"model {self.name!r} is for walkway logs; {log.path} holds a {log.meta.task!r} log"
+            )
+
+    def candidate_sets(self, modules) -> np.ndarray:
+        """Active sets the latent model considers: every set holding the path module."""
+        others = [m for m in modules if m != "path"]
+        sets = []
+        for k in range(len(others) + 1):
+            for combo in combinations(others, k):
+                sets.append([m == "path" or m in combo for m in modules])
+        return np.array(sets, dtype=bool)
+
+    def prepare(self, log, subject: str) -> ExpertData:
+        frame = log.steps[log.steps["subject"].astype(str) == str(subject)].reset_index(drop=True)
+        if frame.empty:
+            raise ModelSpecError(f"{log.path}: subject {subject!r} has no steps")
+        modules = self.module_names(log.meta)
+        geo = geometry_settings(log.meta)
+        D = features(frame, modules, geo)
+        instructed = np.array(
+            [[m in str(a).split("|") for m in modules] for a in frame["active"]], dtype=bool
+        )
+        present = ~np.isnan(D[:, :, 0])
+        active = present if self.modules == "all" else instructed & present
+        ep = frame["episode"].to_numpy()
+        _, episode = np.unique(ep, return_inverse=True)
+        return ExpertData(
+            D=np.ascontiguousarray(D),
+            active=active,
+            actions=frame["action"].to_numpy(np.int64),
+            episode=episode.astype(np.int64),
+            turns=geo["turns"],
+            modules=modules,
+            instructed=instructed,
+            subject=str(subject),
+            frame=frame,
+        )
+
+    def spec(self, meta=None) -> ModelSpec:
+        if meta is None:
+            raise ModelSpecError(f"model {self.name!r} needs the log's modules to declare itself")
+        params = self.parameters_for(meta)
+        M = len(self.module_names(meta))
+        sign = np.array([module_sign(m) for m in self.module_names(meta)])
+        latent = self.latent
+        sets_cache: dict = {}
+
+        def unpack(theta):
+            theta = np.asarray(theta, dtype=float)
+            return theta[:M], np.log(theta[M : 2 * M]), theta[2 * M]
+
+        def loglik(theta, data: ExpertData) -> float:
+            w, lg, kappa = unpack(theta)
+            costurn = np.cos(np.radians(data.turns))
+            if not latent:
+                logp = np.empty(data.n_obs)
+                return kernels.expert_step_logp(
+                    w, lg, sign, kappa, data.D, data.active, costurn, data.actions, logp
+                )
+            key = id(data)
+            if key not in sets_cache:
+                sets_cache.clear()
+                sets_cache[key] = self.candidate_sets(data.modules)
+            sets = sets_cache[key]
+            L = kernels.latent_episode_loglik(
+                w,
+                lg,
+                sign,
+                kappa,
+                data.D,
+                sets,
+                costurn,
+                data.actions,
+                data.episode,
+                int(data.episode.max()) + 1,
+            )
+            log_prior = np.full(len(sets), -np.log(len(sets)))
+            return kernels.latent_loglik(L, log_prior)[0]
+
+        return ModelSpec(
+            name=self.name,
+            parameters=params,
+            loglik=loglik,
+            description=self.description,
+            n_obs=lambda data: data.n_obs,
+        )
+
+    # -- predictions -----------------------------------------------------------
+    def step_probabilities(self, params: dict, data: ExpertData) -> np.ndarray:
+        """``P[T, A]``: the model's probability of each candidate turn at each step."""
+        from scipy.special import softmax
+
+        w, g, kappa = self._arrays(params, data.modules)
+        sign = np.array([module_sign(m) for m in data.modules])
+        costurn = np.cos(np.radians(data.turns))
+        active = data.active
+        if self.latent:
+            post = latent_posteriors(self, params, data)
+            sets = self.candidate_sets(data.modules)
+            P = np.zeros((data.n_obs, len(data.turns)))
+            for z, s in enumerate(sets):
+                U = _utilities(w, g, sign, kappa, data.D, np.broadcast_to(s, active.shape), costurn)
+                P += post[data.episode, z][:, None] * softmax(U, axis=1)
+            return P
+        return softmax(_utilities(w, g, sign, kappa, data.D, active, costurn), axis=1)
+
+    def step_logprobs(self, params: dict, data: ExpertData) -> np.ndarray:
+        P = self.step_probabilities(params, data)
+        return np.log(P[np.arange(data.n_obs), data.actions])
+
+    def _arrays(self, params: dict, modules):
+        w = np.array([float(params[f"w_{m}"]) for m in modules])
+        g = np.array([float(params[f"gamma_{m}"]) for m in modules])
+        return w, g, float(params.get("kappa", 0.0))
+
+
+def _utilities(w, g, sign, kappa, D, active, costurn) -> np.ndarray:
+    T, A = D.shape[0], D.shape[2]
+    U = np.empty((T, A))
+    act = np.ascontiguousarray(active)
+    for t in range(T):
+        kernels.expert_utilities(w, np.log(g), sign, kappa, D, act[t], costurn, t, U[t])
+    return U
+
+
+def latent_posteriors(model: ExpertModel, params: dict, data: ExpertData) -> np.ndarray:
+    """Posterior ``[episodes, sets]`` over the active set of each episode."""
+    w, g, kappa = model._arrays(params, data.modules)
+    sign = np.array([module_sign(m) for m in data.modules])
+    sets = model.candidate_sets(data.modules)
+    L = kernels.latent_episode_loglik(
+        w,
+        np.log(g),
+        sign,
+        kappa,
+        data.D,
+        sets,
+        np.cos(np.radians(data.turns)),
+        data.actions,
+        data.episode,
+        int(data.episode.max()) + 1,
+    )
+    return kernels.latent_loglik(L, np.full(len(sets), -np.log(len(sets))))[1]
+
+
+def set_label(mask, modules) -> str:
+    return "|".join(m for m, a in zip(modules, mask, strict=True) if a)
+
+
+EXPERT_MODELS = {
+    m.name: m
+    for m in [
+        ExpertModel(
+            "walkway-expert",
+            "expert modular walker: module weights and discounts, plus heading persistence",
+        ),
+        ExpertModel(
+            "walkway-expert-zhang",
+            "expert modular walker as Zhang et al. 2018: weights and discounts only",
+            persistence=False,
+        ),
+        ExpertModel(
+            "walkway-expert-latent",
+            "expert modular walker with the active set of each trial inferred (latent)",
+            latent=True,
+        ),
+    ]
+}

@@ -1,0 +1,85 @@
+"""The expert walkway model: compiled kernels against the numpy reference, features by hand."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from modfit.likelihood import expert as kernels
+from modfit.likelihood import expert_reference as ref
+from modfit.models.expert import distances_after_turns
+
+VR = Path(__file__).resolve().parents[2] / "shared" / "data" / "walkway-vr"
+
+
+def random_problem(rng, T=40, M=3, A=5):
+    D = rng.uniform(0, 4, size=(T, M, A))
+    D[rng.random((T, M)) < 0.1] = np.nan
+    active = rng.random((T, M)) < 0.7
+    actions = rng.integers(A, size=T)
+    turns = np.linspace(-30, 30, A)
+    episode = np.repeat(np.arange(4), T // 4)
+    return D, active, actions, turns, episode
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    w=st.lists(st.floats(0, 20), min_size=3, max_size=3),
+    g=st.lists(st.floats(0.01, 0.99), min_size=3, max_size=3),
+    kappa=st.floats(0, 10),
+    seed=st.integers(0, 2**31),
+)
+def test_step_logp_matches_reference(w, g, kappa, seed):
+    D, active, actions, turns, _ = random_problem(np.random.default_rng(seed))
+    w, g = np.array(w), np.array(g)
+    sign = np.array([1.0, -1.0, 1.0])
+    out = np.empty(len(actions))
+    total = kernels.expert_step_logp(
+        w, np.log(g), sign, kappa, D, active, np.cos(np.radians(turns)), actions, out
+    )
+    expected = ref.step_logp(w, g, sign, kappa, D, active, turns, actions)
+    np.testing.assert_allclose(out, expected, atol=1e-9)
+    assert total == pytest.approx(expected.sum(), abs=1e-9)
+
+
+def test_latent_episode_loglik_matches_reference():
+    D, _, actions, turns, episode = random_problem(np.random.default_rng(1))
+    w, g, sign = np.array([2.0, 3.0, 1.0]), np.array([0.3, 0.6, 0.9]), np.array([1.0, -1.0, 1.0])
+    sets = np.array([[1, 0, 0], [1, 1, 0], [1, 0, 1], [1, 1, 1]], dtype=bool)
+    L = kernels.latent_episode_loglik(
+        w, np.log(g), sign, 0.5, D, sets, np.cos(np.radians(turns)), actions, episode, 4
+    )
+    np.testing.assert_allclose(
+        L, ref.latent_episode_loglik(w, g, sign, 0.5, D, sets, turns, actions, episode), atol=1e-9
+    )
+    total, post = kernels.latent_loglik(L, np.log(np.full(4, 0.25)))
+    np.testing.assert_allclose(post.sum(axis=1), 1.0)
+    assert total <= L.max(axis=1).sum()
+
+
+def test_distance_after_turn_by_hand():
+    # object 1 m straight ahead (edge distance 0.8, radius 0.2); a 0.2 m step
+    straight, sideways = distances_after_turns([0.8], [0.0], [0.0, 90.0], 0.2, radius=0.2)[0]
+    assert straight == pytest.approx(0.6)  # 1 - 0.2 - 0.2
+    assert sideways == pytest.approx(np.sqrt(1 + 0.04) - 0.2)
+
+
+def test_path_distance_uses_lookahead_point():
+    # on the centre line (edge distance -half width), look-ahead 0.5 m straight ahead
+    d = distances_after_turns([-0.4], [0.0], [0.0], 0.2, path=True, half_width=0.4, lookahead=0.5)
+    assert d[0, 0] == pytest.approx(0.3)
+
+
+@pytest.mark.skipif(not VR.exists(), reason=f"walkway VR data not found at {VR}")
+def test_expert_fit_on_real_walkway_trials_runs_per_condition():
+    from modfit.fit import fit
+    from modfit.formats.walkway_vr import read_walkway_vr
+
+    log = read_walkway_vr(VR / "subj31")
+    result = fit(log, "walkway-expert", starts=2, progress=False)
+    table = result.subjects_
+    assert sorted(table["condition"]) == ["both", "none", "obst", "targ"]
+    assert table["converged"].all()
+    assert (table["loglik"] / table["n_obs"] > -np.log(16)).all()  # beats uniform choice
