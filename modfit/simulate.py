@@ -42,8 +42,10 @@ class Trajectory:
     agent: ModularAgent | None = None
 
 
-def child_seeds(seed: int | None, n: int) -> list[np.random.SeedSequence]:
-    """Independent child seeds (``SeedSequence(seed).spawn(n)``)."""
+def child_seeds(seed, n: int) -> list[np.random.SeedSequence]:
+    """Independent child seeds: ``SeedSequence(seed).spawn(n)`` (or ``seed.spawn(n)``)."""
+    if isinstance(seed, np.random.SeedSequence):
+        return seed.spawn(n)
     return np.random.SeedSequence(seed).spawn(n)
 
 
@@ -240,6 +242,7 @@ def simulate_log(
     n_episodes: int | None = None,
     task_settings: dict | None = None,
     progress: bool = False,
+    subjects: list[str] | None = None,
 ):
     """Simulate ``n_subjects`` subjects and return their :class:`BehaviourLog`.
 
@@ -262,6 +265,10 @@ def simulate_log(
         Episodes per subject (default from ``TASK_EPISODES``).
     task_settings : dict, optional
         Settings of the task (see ``modfit.tasks.registry.task_settings``).
+    progress : bool
+        Show a progress bar over subjects.
+    subjects : list of str, optional
+        Subject ids (default ``s01``, ``s02``, ...); sets ``n_subjects``.
     """
     from tqdm.auto import tqdm
 
@@ -279,8 +286,10 @@ def simulate_log(
     task_settings = dict(task_settings or {})
     n_episodes = int(n_episodes or TASK_EPISODES.get(task_name, 10))
     subject_params = subject_params or {}
-    width = max(2, len(str(n_subjects)))
-    subjects = [f"s{i + 1:0{width}d}" for i in range(n_subjects)]
+    if subjects is None:
+        width = max(2, len(str(n_subjects)))
+        subjects = [f"s{i + 1:0{width}d}" for i in range(n_subjects)]
+    n_subjects = len(subjects)
     frames, facts = [], {}
     seeds = child_seeds(seed, n_subjects)
     task = None
@@ -318,7 +327,7 @@ def simulate_log(
         source="modfit simulate",
         generator={
             "model": model.name,
-            "seed": seed,
+            "seed": _seed_record(seed),
             "n_episodes": n_episodes,
             "params": {k: v for k, v in (params or {}).items()},
             "agent": model.config(
@@ -347,3 +356,10 @@ def _check_param_names(model, params, subject_params) -> None:
             f"model {model.name!r} has no setting {', '.join(map(repr, unknown))}; "
             f"its settings: {', '.join(sorted(known))}"
         )
+
+
+def _seed_record(seed):
+    """A seed as JSON: an int, or a SeedSequence's entropy and spawn key."""
+    if isinstance(seed, np.random.SeedSequence):
+        return {"entropy": int(seed.entropy), "spawn_key": list(seed.spawn_key)}
+    return seed
