@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
@@ -18,6 +19,7 @@ from modfit.agent.adapters import SameModules
 from modfit.agent.agent import ModularAgent
 from modfit.agent.config import AgentConfig
 from modfit.agent.spec import ReplayData
+from modfit.errors import ModelSpecError
 
 
 @dataclass
@@ -281,8 +283,12 @@ def simulate_log(
         model_name = "bimanual-decomposed" if task_name == "bimanual" else "modular"
         if task_name == "bandit":
             model_name = "bandit"
-    model = get_model(model_name, kind="learner")
-    _check_param_names(model, params, subject_params)
+    model = get_model(model_name)
+    expert = model.kind == "expert"
+    if expert and task_name != "walkway":
+        raise ModelSpecError(f"model {model.name!r} simulates the walkway task only")
+    if not expert:
+        _check_param_names(model, params, subject_params)
     task_settings = dict(task_settings or {})
     n_episodes = int(n_episodes or TASK_EPISODES.get(task_name, 10))
     subject_params = subject_params or {}
@@ -297,6 +303,25 @@ def simulate_log(
         list(zip(subjects, seeds, strict=True)), desc=f"simulate {task_name}", disable=not progress
     ):
         task = make_task(task_name, **task_settings)
+        if expert:
+            from modfit.simulate_expert import run_expert
+
+            declared = model.parameters_for(SimpleNamespace(module_names=task.module_names))
+            values = {p.name: p.default for p in declared}
+            values.update(params or {})
+            values.update(subject_params.get(subject, {}))
+            unknown = sorted(set(values) - {p.name for p in declared})
+            if unknown:
+                raise ModelSpecError(
+                    f"model {model.name!r} has no parameter {unknown}; "
+                    f"its parameters: {', '.join(p.name for p in declared)}"
+                )
+            traj = run_expert(task, model, values, n_episodes, seq)
+            frames.append(
+                trajectory_frame(traj, task.module_names, True, subject, module_rewards=True)
+            )
+            facts[subject] = {"params": values, "seed_spawn_key": list(seq.spawn_key)}
+            continue
         values = {**TASK_AGENT_DEFAULTS.get(task_name, {}), **(params or {})}
         values.update(subject_params.get(subject, {}))
         config = model.config(values)
@@ -330,7 +355,9 @@ def simulate_log(
             "seed": _seed_record(seed),
             "n_episodes": n_episodes,
             "params": {k: v for k, v in (params or {}).items()},
-            "agent": model.config(
+            "agent": None
+            if expert
+            else model.config(
                 {**TASK_AGENT_DEFAULTS.get(task_name, {}), **(params or {})}
             ).as_dict(),
         },
@@ -350,8 +377,6 @@ def _check_param_names(model, params, subject_params) -> None:
         names |= set(values)
     unknown = sorted(names - known)
     if unknown:
-        from modfit.errors import ModelSpecError
-
         raise ModelSpecError(
             f"model {model.name!r} has no setting {', '.join(map(repr, unknown))}; "
             f"its settings: {', '.join(sorted(known))}"

@@ -628,6 +628,10 @@ class WalkwayTask(ModularTask):
     def _given_active(self) -> np.ndarray | None:
         return None if self._given is None else self._given.copy()
 
+    def raw_fields(self) -> dict[str, float | int]:
+        """The current raw fields (position, heading, each module's distance and angle)."""
+        return self._raw()
+
     def _raw(self) -> dict[str, float | int]:
         _, c = self._observe()
         return {
