@@ -328,8 +328,9 @@ def run_fast(
     seed : SeedSequence or int
         Seeds task and agent exactly as ``run_agent`` does.
     checkpoint_every : int, optional
-        Call ``on_checkpoint(episode, agent)`` before episode 0, after every
-        ``checkpoint_every``-th episode and after the last one.
+        Call ``on_checkpoint(episode, agent, visits)`` before episode 0, after
+        every ``checkpoint_every``-th episode and after the last one;
+        ``visits`` is the ``[M, S, A]`` count of active visits so far.
     on_checkpoint : callable, optional
         See ``checkpoint_every``.
     init_tables : callable, optional
@@ -358,7 +359,7 @@ def run_fast(
     rsq = np.zeros((M, S, A))
     ep_module = np.zeros(M)
     if on_checkpoint is not None:
-        on_checkpoint(0, agent)
+        on_checkpoint(0, agent, visits)
     for e in range(n_episodes):
         obs, info = task.reset(seed=_as_int_seed(task_seq) if e == 0 else None)
         mask = agent.begin_episode(obs, info, e, n_episodes, rng)
@@ -371,7 +372,7 @@ def run_fast(
         if on_checkpoint is not None and checkpoint_every and (
             done % checkpoint_every == 0 or done == n_episodes
         ):
-            on_checkpoint(done, agent)
+            on_checkpoint(done, agent, visits)
     return FastRun(
         reward=reward, steps=steps, module_reward=module_reward, active=active_log,
         relevant=relevant_log, visits=visits, reward_sum=rsum, reward_sq=rsq, agent=agent,

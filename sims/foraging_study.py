@@ -11,7 +11,8 @@ correctly chosen modules (active and present), the active and present
 masks (fig. 7's raster), and every ``checkpoint_every`` episodes the RMS
 error of all modules' ``Q`` against ``Q*`` of their own MDPs
 (``task.module_mdp`` + value iteration) and of their reward estimates
-``rhat`` against the MDPs' true expected rewards.
+``rhat`` against the MDPs' true expected rewards, over all entries and
+weighted by the visits of active modules so far (``*_visited``).
 """
 
 from __future__ import annotations
@@ -22,6 +23,10 @@ from modfit.agent.config import AgentConfig
 from modfit.tasks.registry import make_task
 from modfit.tasks.value_iteration import value_iteration
 from sims.common import resolve, run_jobs
+
+#: Version of the per-repetition result format (part of each job's fingerprint,
+#: so runs saved by older code are recomputed, not loaded).
+RESULT_VERSION = 2
 
 #: The study's settings: the chapter's values, modfit's choices, quick overrides.
 SETTINGS: dict[str, dict] = {
@@ -131,23 +136,31 @@ def true_tables(task, gamma: float) -> tuple[np.ndarray, np.ndarray]:
     return _TRUE_CACHE[key]
 
 
-def simulate(settings: dict, agent: dict, seed: int, rep: int) -> dict[str, np.ndarray]:
-    """One repetition of one condition (a job of :func:`run`)."""
+def simulate(
+    settings: dict, agent: dict, seed: int, rep: int, version: int = RESULT_VERSION
+) -> dict[str, np.ndarray]:
+    """One repetition of one condition (a job of :func:`run`; ``version`` only fingerprints)."""
     from sims.fast_loop import run_fast
 
     s = settings
     task = make_study_task(s)
     q_star, r_true = true_tables(task, s["gamma"])
     is_pred = np.array([task.is_predator(i) for i in range(task.n_modules)])
-    ckpt, q_rms, r_rms, r_food, r_pred = [], [], [], [], []
+    ckpt, q_rms, r_rms, r_food, r_pred, q_vis, r_vis = [], [], [], [], [], [], []
 
-    def on_checkpoint(episode, ag):
+    def on_checkpoint(episode, ag, visits):
+        w = visits.astype(float)
+        if w.sum() == 0:  # nothing visited yet: all entries
+            w[:] = 1.0
+        w = w / w.sum()
         with np.errstate(over="ignore", invalid="ignore"):  # beta = 0.5 may diverge
             dq = (ag.Q - q_star) ** 2
             dr = (ag.R - r_true) ** 2
             ckpt.append(episode)
             q_rms.append(np.sqrt(dq.mean()))
             r_rms.append(np.sqrt(dr.mean()))
+            q_vis.append(np.sqrt((w * dq).sum()))
+            r_vis.append(np.sqrt((w * dr).sum()))
             r_food.append(np.sqrt(dr[~is_pred].mean()))
             r_pred.append(np.sqrt(dr[is_pred].mean()))
 
@@ -165,6 +178,8 @@ def simulate(settings: dict, agent: dict, seed: int, rep: int) -> dict[str, np.n
         "checkpoints": np.asarray(ckpt),
         "q_rms": np.asarray(q_rms),
         "r_rms": np.asarray(r_rms),
+        "q_rms_visited": np.asarray(q_vis),
+        "r_rms_visited": np.asarray(r_vis),
         "r_rms_food": np.asarray(r_food),
         "r_rms_predator": np.asarray(r_pred),
     }
@@ -202,7 +217,8 @@ def run(
     conds = conditions(s)
     sim_keys = {k: v for k, v in s.items() if k not in ("workers",)}
     jobs = [
-        (f"foraging_{name}_rep{r}", {"settings": sim_keys, "agent": agent, "seed": seed, "rep": r})
+        (f"foraging_{name}_rep{r}", {"settings": sim_keys, "agent": agent, "seed": seed, "rep": r,
+          "version": RESULT_VERSION})
         for name, agent in conds
         for r in range(s["n_reps"])
     ]

@@ -10,7 +10,9 @@ Recorded per repetition: every episode's summed reward and per-agent reward
 and active set; the RMS error between each agent's learned ``Q`` and the
 optimal ``Q*`` of its own MDP (value iteration on ``task.module_mdp``) and
 between its ``rhat`` and the MDP's true rewards, every ``checkpoint_every``
-episodes.
+episodes, over all 100 entries and weighted by the agent's visits so far
+(the learned policy keeps to a few cells; entries it never visits keep their
+initial values).
 """
 
 from __future__ import annotations
@@ -21,6 +23,10 @@ from modfit.agent.config import AgentConfig
 from modfit.tasks.registry import make_task
 from modfit.tasks.value_iteration import value_iteration
 from sims.common import resolve, run_jobs
+
+#: Version of the per-repetition result format (part of each job's fingerprint,
+#: so runs saved by older code are recomputed, not loaded).
+RESULT_VERSION = 2
 
 #: The study's settings: the chapter's values, modfit's choices, quick overrides.
 SETTINGS: dict[str, dict] = {
@@ -122,22 +128,32 @@ def agent_config(s: dict, agent: dict) -> AgentConfig:
     )
 
 
-def simulate(settings: dict, agent: dict, seed: int, rep: int) -> dict[str, np.ndarray]:
-    """One repetition of one condition (a job of :func:`run`)."""
+def simulate(
+    settings: dict, agent: dict, seed: int, rep: int, version: int = RESULT_VERSION
+) -> dict[str, np.ndarray]:
+    """One repetition of one condition (a job of :func:`run`; ``version`` only fingerprints)."""
     from sims.fast_loop import run_fast
 
     s = settings
     task = make_study_task(s)
     P, R = task.module_mdp(0)
     q_star = value_iteration(P, R, s["gamma"])
-    ckpt, q_rms, r_rms = [], [], []
+    ckpt, q_rms, r_rms, q_vis, r_vis = [], [], [], [], []
 
-    def on_checkpoint(episode, ag):
+    def on_checkpoint(episode, ag, visits):
         Q = ag.Q[:, :25, :4]
         Rh = ag.R[:, :25, :4]
+        w = visits[:, :25, :4].astype(float)
+        w[w.sum(axis=(1, 2)) == 0] = 1.0  # nothing visited yet: all entries
+        w = w / w.sum(axis=(1, 2), keepdims=True)
         ckpt.append(episode)
-        q_rms.append(np.sqrt(((Q - q_star) ** 2).mean(axis=(1, 2))))
-        r_rms.append(np.sqrt(((Rh - R) ** 2).mean(axis=(1, 2))))
+        with np.errstate(over="ignore", invalid="ignore"):  # diverging large betas
+            dq = (Q - q_star) ** 2
+            dr = (Rh - R) ** 2
+            q_rms.append(np.sqrt(dq.mean(axis=(1, 2))))
+            r_rms.append(np.sqrt(dr.mean(axis=(1, 2))))
+            q_vis.append(np.sqrt((w * dq).sum(axis=(1, 2))))
+            r_vis.append(np.sqrt((w * dr).sum(axis=(1, 2))))
 
     seq = np.random.SeedSequence(seed, spawn_key=(rep,))
     run = run_fast(
@@ -152,6 +168,8 @@ def simulate(settings: dict, agent: dict, seed: int, rep: int) -> dict[str, np.n
         "checkpoints": np.asarray(ckpt),
         "q_rms": np.asarray(q_rms),
         "r_rms": np.asarray(r_rms),
+        "q_rms_visited": np.asarray(q_vis),
+        "r_rms_visited": np.asarray(r_vis),
         "q_star_max": np.asarray(q_star.max()),
     }
 
@@ -188,7 +206,8 @@ def run(
     conds = conditions(s)
     sim_keys = {k: v for k, v in s.items() if k not in ("workers",)}
     jobs = [
-        (f"gridworld_{name}_rep{r}", {"settings": sim_keys, "agent": agent, "seed": seed, "rep": r})
+        (f"gridworld_{name}_rep{r}", {"settings": sim_keys, "agent": agent, "seed": seed, "rep": r,
+          "version": RESULT_VERSION})
         for name, agent in conds
         for r in range(s["n_reps"])
     ]
