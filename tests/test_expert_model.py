@@ -83,3 +83,50 @@ def test_expert_fit_on_real_walkway_trials_runs_per_condition():
     assert sorted(table["condition"]) == ["both", "none", "obst", "targ"]
     assert table["converged"].all()
     assert (table["loglik"] / table["n_obs"] > -np.log(16)).all()  # beats uniform choice
+
+
+def _toy_data(rng, modules=("target", "obstacle", "path"), T=32):
+    from modfit.models.expert import ExpertData
+
+    D, active, actions, _, episode = random_problem(rng, T=T, M=len(modules), A=16)
+    turns = np.arange(-7, 9) * 22.5
+    return ExpertData(
+        D=D, active=active, actions=actions, episode=episode.astype(np.int64), turns=turns,
+        modules=modules, instructed=active,
+    )
+
+
+def test_vonmises_turn_cost_matches_reference_and_probabilities():
+    from types import SimpleNamespace
+
+    from modfit.models.expert import EXPERT_MODELS, module_sign
+
+    model = EXPERT_MODELS["walkway-expert-vm"]
+    data = _toy_data(np.random.default_rng(3), T=32)
+    meta = SimpleNamespace(module_names=data.modules)
+    spec = model.spec(meta)
+    assert spec.names[-1] == "nu"
+    theta = np.array([2.0, 1.5, 3.0, 0.4, 0.6, 0.8, 4.0, 12.0])
+    sign = np.array([module_sign(m) for m in data.modules])
+    expected = ref.step_logp(
+        theta[:3], theta[3:6], sign, 4.0, data.D, data.active, data.turns, data.actions, nu=12.0
+    )
+    assert spec.loglik(theta, data) == pytest.approx(expected.sum(), abs=1e-9)
+    params = dict(zip(spec.names, theta, strict=True))
+    np.testing.assert_allclose(model.step_logprobs(params, data), expected, atol=1e-9)
+    # the bump peaks at no turn and is flat far from it
+    u = model.turn_utility(data.turns, 12.0)
+    assert u.argmax() == 7 and u.max() == pytest.approx(1.0) and u.min() < 1e-9
+
+
+def test_vonmises_small_concentration_is_the_cosine_term():
+    from modfit.models.expert import EXPERT_MODELS
+
+    vm, cos = EXPERT_MODELS["walkway-expert-vm"], EXPERT_MODELS["walkway-expert"]
+    data = _toy_data(np.random.default_rng(4), T=32)
+    base = {"w_target": 1.0, "w_obstacle": 2.0, "w_path": 1.0,
+            "gamma_target": 0.5, "gamma_obstacle": 0.5, "gamma_path": 0.5}
+    nu = 1e-6
+    p_vm = vm.step_probabilities({**base, "kappa": 3.0 / nu, "nu": nu}, data)
+    p_cos = cos.step_probabilities({**base, "kappa": 3.0}, data)
+    np.testing.assert_allclose(p_vm, p_cos, atol=1e-5)

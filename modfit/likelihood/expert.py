@@ -6,8 +6,10 @@ Utility of candidate action ``a`` at step ``t``::
 
 with ``D`` the module's distance to its object after the action (NaN when
 the module has no object: no contribution), ``u_m = +1`` (approach) or ``-1``
-(avoid), and ``kappa`` a heading-persistence weight. ``P(a) = softmax(U)``:
-the temperature is fixed at 1, so weights are in units of the temperature
+(avoid), and ``kappa`` a heading-persistence weight. The kernels take the
+persistence term per unit ``kappa`` as a vector ``costurn[a]``: ``cos(turn_a)``,
+or the von Mises bump ``exp(nu * (cos(turn_a) - 1))`` of ``walkway-expert-vm``.
+``P(a) = softmax(U)``: the temperature is fixed at 1, so weights are in units of the temperature
 (the identifiability convention). The plain-Python reference of each kernel is
 in :mod:`modfit.likelihood.expert_reference`.
 """

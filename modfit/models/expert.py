@@ -7,6 +7,11 @@ its object after candidate action ``a`` (law of cosines from the distance and
 angle in the log), ``u = -1`` for obstacles and ``+1`` otherwise. modfit adds
 a heading-persistence weight ``kappa`` (utility ``kappa * cos(turn)``): walking
 samples are ~0.2 m apart, so a model without it cannot beat "keep going".
+``turn_cost="vonmises"`` (model ``walkway-expert-vm``) replaces ``cos(turn)`` by
+a von Mises bump with its own concentration ``nu``,
+``kappa * exp(nu * (cos(turn) - 1))`` (peak ``kappa`` at no turn; ``nu -> 0``
+recovers ``kappa * nu * cos(turn)`` up to a constant): a sharp preference for
+going straight with flat tails, as the heavy-tailed human turns need.
 
 Identifiability convention: the softmax temperature is fixed at 1, so the
 weights are in units of the temperature.
@@ -159,6 +164,7 @@ class ExpertModel:
     persistence: bool = True
     latent: bool = False
     modules: str = "all"
+    turn_cost: str = "cos"
     kind: str = "expert"
     tasks: tuple[str, ...] = ("walkway", "walkway-vr")
 
@@ -183,7 +189,36 @@ class ExpertModel:
         params.append(
             Parameter("kappa", 0.0, 50.0, default_kappa, "gamma(2, 2)", "heading persistence")
         )
+        if self.turn_cost == "vonmises":
+            params.append(
+                Parameter("nu", 0.0, 200.0, 5.0, "gamma(2, 0.2)", "turning-cost concentration")
+            )
+        elif self.turn_cost != "cos":
+            raise ModelSpecError(
+                f"model {self.name!r}: turn_cost must be 'cos' or 'vonmises', "
+                f"got {self.turn_cost!r}"
+            )
         return tuple(params)
+
+    def turn_utility(self, turns_deg, nu: float | None = None) -> np.ndarray:
+        """The persistence term per unit ``kappa``: ``cos(turn)`` or the von Mises bump.
+
+        Parameters
+        ----------
+        turns_deg : array_like
+            Candidate turns in degrees.
+        nu : float, optional
+            Concentration of the von Mises bump (``turn_cost="vonmises"`` only).
+
+        Returns
+        -------
+        ndarray
+            ``cos(turn)``, or ``exp(nu * (cos(turn) - 1))``.
+        """
+        c = np.cos(np.radians(np.asarray(turns_deg, dtype=float)))
+        if self.turn_cost == "vonmises":
+            return np.exp(float(nu) * (c - 1.0))
+        return c
 
     def default_free_for(self, meta) -> tuple[str, ...]:
         names = [p.name for p in self.parameters_for(meta)]
@@ -238,14 +273,16 @@ class ExpertModel:
         sign = np.array([module_sign(m) for m in self.module_names(meta)])
         latent = self.latent
         sets_cache: dict = {}
+        vonmises = self.turn_cost == "vonmises"
 
         def unpack(theta):
             theta = np.asarray(theta, dtype=float)
-            return theta[:M], np.log(theta[M : 2 * M]), theta[2 * M]
+            nu = theta[2 * M + 1] if vonmises else None
+            return theta[:M], np.log(theta[M : 2 * M]), theta[2 * M], nu
 
         def loglik(theta, data: ExpertData) -> float:
-            w, lg, kappa = unpack(theta)
-            costurn = np.cos(np.radians(data.turns))
+            w, lg, kappa, nu = unpack(theta)
+            costurn = self.turn_utility(data.turns, nu)
             if not latent:
                 logp = np.empty(data.n_obs)
                 return kernels.expert_step_logp(
@@ -286,7 +323,7 @@ class ExpertModel:
 
         w, g, kappa = self._arrays(params, data.modules)
         sign = np.array([module_sign(m) for m in data.modules])
-        costurn = np.cos(np.radians(data.turns))
+        costurn = self.turn_utility(data.turns, params.get("nu"))
         active = data.active
         if self.latent:
             post = latent_posteriors(self, params, data)
@@ -329,7 +366,7 @@ def latent_posteriors(model: ExpertModel, params: dict, data: ExpertData) -> np.
         kappa,
         data.D,
         sets,
-        np.cos(np.radians(data.turns)),
+        model.turn_utility(data.turns, params.get("nu")),
         data.actions,
         data.episode,
         int(data.episode.max()) + 1,
@@ -352,6 +389,12 @@ EXPERT_MODELS = {
             "walkway-expert-zhang",
             "expert modular walker as Zhang et al. 2018: weights and discounts only",
             persistence=False,
+        ),
+        ExpertModel(
+            "walkway-expert-vm",
+            "expert modular walker with a von Mises turning cost (height kappa, "
+            "concentration nu)",
+            turn_cost="vonmises",
         ),
         ExpertModel(
             "walkway-expert-latent",
