@@ -15,7 +15,8 @@ def register(subparsers) -> None:
         "summed AIC, BIC and Laplace evidence, expected model frequencies, exceedance and "
         "protected exceedance probabilities (Rigoux et al. 2014).",
     )
-    p.add_argument("fits", nargs="+", help="FITS.csv files written by 'modfit fit'")
+    p.add_argument("fits", nargs="+",
+                   help="FITS.csv files written by 'modfit fit' (a file may hold several models)")
     p.add_argument("--evidence", choices=("lme", "bic"), default="lme",
                    help="log evidence used by BMS (default: Laplace LME)")
     p.add_argument("--seed", type=int, default=0)
@@ -31,8 +32,6 @@ def run(args) -> int:
     from modfit.fitting.compare import compare
     from modfit.formats.atomic import atomic_write
 
-    if len(args.fits) < 2:
-        raise UserError("give at least two FITS.csv files to compare")
     frames = []
     for path in args.fits:
         if not Path(path).exists():
@@ -46,7 +45,9 @@ def run(args) -> int:
             raise UserError(f"{path}: not a FITS.csv (missing {sorted(missing)})")
         if "condition" in df.columns and df["condition"].notna().any():
             df = df.assign(subject=df["subject"].astype(str) + "@" + df["condition"].astype(str))
-        frames.append(df)
+        frames.extend(part for _, part in df.groupby("model", sort=False))
+    if len(frames) < 2:
+        raise UserError("the files hold only one model; compare needs at least two")
     try:
         table = compare(frames, evidence=args.evidence, seed=args.seed)
     except ValueError as exc:

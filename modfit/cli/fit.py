@@ -20,7 +20,9 @@ def register(subparsers) -> None:
     p.add_argument("log", help="log file or folder")
     p.add_argument("--task", default=None, help="the log's task (checked; 'bandit' reads a "
                    "plain bandit CSV with --columns)")
-    p.add_argument("--model", default=None, help="model name (see 'modfit fit --list-models')")
+    p.add_argument("--model", default=None,
+                   help="model name, or several comma-separated (compared at the end); "
+                   "see 'modfit fit --list-models'")
     p.add_argument("--list-models", action="store_true", help="list the models and exit")
     p.add_argument("--format", default=None, help="override format detection")
     p.add_argument("--columns", default=None,
@@ -81,32 +83,58 @@ def run(args) -> int:
     if args.starts < 1:
         raise UserError(f"--starts {args.starts}: expected at least 1")
     log = _read(args)
-    model = args.model or default_model(log.meta.task)
+    models = [m.strip() for m in (args.model or default_model(log.meta.task)).split(",")]
     free = [f.strip() for f in args.free.split(",") if f.strip()] if args.free else None
     fixed = parse_assignments(args.fix, "--fix")
     priors = parse_assignments(args.prior, "--prior", numeric=False)
     method = args.method or ("map" if priors else "mle")
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            result = fit(
-                log, model, free=free, fixed=fixed, priors=priors or None, method=method,
-                starts=args.starts, hierarchical=args.hierarchical, seed=args.seed,
-                by_condition=args.by_condition, progress=not args.no_progress,
-            )
-        except ModelSpecError as exc:
-            raise UserError(str(exc)) from exc
-    if args.certify:
-        from modfit.models.expert import certify_result
+    results = []
+    for model in models:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                result = fit(
+                    log, model, free=free, fixed=fixed, priors=priors or None, method=method,
+                    starts=args.starts, hierarchical=args.hierarchical, seed=args.seed,
+                    by_condition=args.by_condition, progress=not args.no_progress,
+                )
+            except ModelSpecError as exc:
+                raise UserError(str(exc)) from exc
+        if args.certify:
+            from modfit.models.expert import certify_result
 
-        certify_result(result, log, get_model(model))
-    result.to_csv(out)
-    print(result.summary())
-    for w in {str(w.message) for w in caught}:
-        print(f"warning: {w}", file=sys.stderr)
-    if result.failed_:
-        print(f"{len(result.failed_)} fit(s) failed:", file=sys.stderr)
-        for subject, why in result.failed_.items():
-            print(f"  {subject}: {why}", file=sys.stderr)
+            certify_result(result, log, get_model(model))
+        print(result.summary())
+        for w in sorted({str(w.message) for w in caught}):
+            print(f"warning: {w}", file=sys.stderr)
+        if result.failed_:
+            print(f"{len(result.failed_)} fit(s) failed:", file=sys.stderr)
+            for subject, why in result.failed_.items():
+                print(f"  {subject}: {why}", file=sys.stderr)
+        results.append(result)
+    if len(results) == 1:
+        results[0].to_csv(out)
+    else:
+        write_many(results, out)
+        from modfit.fitting.compare import compare
+
+        table = compare(results, seed=args.seed)
+        print(table.to_string(float_format=lambda x: f"{x:.4g}"))
     print(f"wrote {out} and {out}.json")
     return 0
+
+
+def write_many(results, out) -> None:
+    """Several models' fits in one FITS.csv (one row per subject and model) + sidecar."""
+    import json
+
+    import pandas as pd
+
+    from modfit.formats.atomic import atomic_write
+
+    table = pd.concat([r.subjects_ for r in results], ignore_index=True)
+    with atomic_write(out) as f:
+        table.to_csv(f, index=False)
+    sidecar = {"models": [{"model": r.model, "settings": r.settings_} for r in results]}
+    with atomic_write(f"{out}.json") as f:
+        json.dump(sidecar, f, indent=2, default=str)

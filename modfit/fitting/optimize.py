@@ -242,6 +242,11 @@ class _Run:
     message: str
 
 
+#: A line search that stopped where max |gradient| <= this * max(1, |objective|)
+#: counts as converged.
+_FLAT_GRADIENT = 1e-4
+
+
 def run_starts(
     problem: Problem, Z0: np.ndarray, *, tol: float, maxiter: int
 ) -> tuple[_Run | None, list[_Run]]:
@@ -260,8 +265,17 @@ def run_starts(
             z = np.asarray(r.x, dtype=float)
             lp = problem.logpost(z)
             msg = str(r.message)
+            ok = bool(r.success)
+            if not ok and "ABNORMAL" in msg and np.isfinite(lp):
+                # L-BFGS-B's line search gives up when finite-difference noise
+                # dominates, often at the optimum: accept only a flat gradient.
+                f, g = problem.value_and_grad(z)
+                gmax = float(np.max(np.abs(g))) if g.size else 0.0
+                if gmax <= _FLAT_GRADIENT * max(1.0, abs(f)):
+                    ok = True
+                    msg = f"{msg} at a flat point (max |gradient| {gmax:.2g})"
             runs.append(_Run(z, lp if np.isfinite(lp) else -math.inf,
-                             bool(r.success) and np.isfinite(lp), msg))
+                             ok and np.isfinite(lp), msg))
         except Exception as e:  # a likelihood that raises fails this start only
             runs.append(_Run(None, -math.inf, False, f"{type(e).__name__}: {e}"))
     finite = [r for r in runs if r.z is not None and np.isfinite(r.logpost)]
