@@ -75,6 +75,7 @@ def fit(
     by_condition: bool | None = None,
     progress: bool = True,
     map_fn: Callable = map,
+    workers: int = 1,
 ) -> FitResult:
     """Fit ``model`` to each subject of ``log``.
 
@@ -106,7 +107,11 @@ def fit(
     progress : bool
         Progress bar over subjects.
     map_fn : callable
-        ``map`` or an executor's ``map`` to fit subjects in parallel.
+        ``map`` or an executor's ``map`` for picklable models.
+    workers : int
+        Fit subjects in this many processes (not with ``hierarchical``);
+        each subject keeps its own child seed, so results do not depend on
+        the number of workers.
 
     Returns
     -------
@@ -129,7 +134,11 @@ def fit(
             f"no subject of {log.path} can be fitted with {m.name!r}: "
             + "; ".join(f"{k}: {v}" for k, v in failed.items())
         )
-    if hierarchical:
+    if workers > 1 and not hierarchical and len(datasets) > 1:
+        result = _fit_in_processes(
+            m.name, log, datasets, free, fixed, priors, method, starts, seed, workers, progress
+        )
+    elif hierarchical:
         result = fit_hierarchical(
             spec, datasets, free=free, fixed=fixed, starts=starts, seed=seed,
             map_fn=map_fn, progress=progress,
@@ -168,3 +177,54 @@ def _relabel(result: FitResult, keys: dict, failed: dict, model, log) -> FitResu
         if hasattr(result, attr):
             setattr(out, attr, getattr(result, attr))
     return out
+
+
+def _fit_chunk(model_name, log, subjects, seeds, free, fixed, priors, method, starts):
+    """Worker: fit some subjects of a log (the model is rebuilt from its name)."""
+    m = get_model(model_name)
+    datasets = {key: m.prepare(*_part(log, key)) for key in subjects}
+    return fit_subjects(
+        m.spec(log.meta), datasets, free=free, fixed=fixed, priors=priors, method=method,
+        starts=starts, seed=list(seeds), progress=False,
+    )
+
+
+def _part(log, key):
+    subject, _, cond = key.partition("@")
+    return (_condition_log(log.subset([subject]), cond) if cond else log), subject
+
+
+def _fit_in_processes(model_name, log, datasets, free, fixed, priors, method, starts, seed,
+                      workers, progress):
+    from concurrent.futures import ProcessPoolExecutor
+
+    import numpy as np
+    from tqdm.auto import tqdm
+
+    from modfit.fitting.optimize import child_seeds
+
+    keys = list(datasets)
+    seeds = child_seeds(seed, len(keys))
+    n_chunks = min(len(keys), workers * 4)
+    chunks = [list(c) for c in np.array_split(np.arange(len(keys)), n_chunks) if len(c)]
+    fits, settings = [], None
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = [
+            pool.submit(
+                _fit_chunk, model_name, log, [keys[i] for i in c], [seeds[i] for i in c],
+                free, fixed, priors, method, starts,
+            )
+            for c in chunks
+        ]
+        bar = tqdm(total=len(keys), desc=f"fit {model_name}", unit="subject",
+                   disable=not progress)
+        for fut in futures:
+            part = fut.result()
+            fits.extend(part.fits)
+            settings = settings or part.settings_
+            bar.update(len(part.fits))
+        bar.close()
+    settings = dict(settings, seed=seed, workers=workers)
+    first = futures[0].result()
+    return FitResult(fits, model=first.model, method=first.method, names=first.names,
+                     free=first.free, settings=settings)

@@ -477,8 +477,19 @@ def _progress(it, total: int, progress: bool, desc: str):
     return tqdm(it, total=total, desc=desc, unit="subject")
 
 
-def child_seeds(seed: int | None, n: int) -> list[np.random.SeedSequence]:
-    """``np.random.SeedSequence(seed).spawn(n)``: one independent seed per subject."""
+def child_seeds(seed, n: int) -> list[np.random.SeedSequence]:
+    """One independent seed per subject: ``np.random.SeedSequence(seed).spawn(n)``.
+
+    ``seed`` may also be a SeedSequence (spawned) or a list of ``n``
+    SeedSequences used as they are (a caller that splits subjects across
+    workers passes each chunk its subjects' own seeds).
+    """
+    if isinstance(seed, list | tuple):
+        if len(seed) != n or not all(isinstance(s, np.random.SeedSequence) for s in seed):
+            raise ValueError(f"expected {n} SeedSequences, one per subject")
+        return list(seed)
+    if isinstance(seed, np.random.SeedSequence):
+        return seed.spawn(n)
     return np.random.SeedSequence(seed).spawn(n)
 
 
