@@ -40,6 +40,8 @@ def register(subparsers) -> None:
                    help="one fit per subject and condition")
     p.add_argument("--certify", action="store_true",
                    help="expert models: certify the weights with a convex program")
+    p.add_argument("--workers", type=int, default=1,
+                   help="fit subjects in this many processes (results do not depend on it)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="FITS.csv")
     p.add_argument("--force", action="store_true", help="replace an existing --out")
@@ -80,6 +82,8 @@ def run(args) -> int:
             print(f"{name:22s} {m.description}")
         return 0
     out = output_path(args.out, args.force, suffixes=(".csv",))
+    if args.workers < 1:
+        raise UserError(f"--workers {args.workers}: expected at least 1")
     if args.starts < 1:
         raise UserError(f"--starts {args.starts}: expected at least 1")
     log = _read(args)
@@ -97,6 +101,7 @@ def run(args) -> int:
                     log, model, free=free, fixed=fixed, priors=priors or None, method=method,
                     starts=args.starts, hierarchical=args.hierarchical, seed=args.seed,
                     by_condition=args.by_condition, progress=not args.no_progress,
+                    workers=args.workers,
                 )
             except ModelSpecError as exc:
                 raise UserError(str(exc)) from exc
