@@ -140,11 +140,14 @@ class Decomposition:
                 if self.n_truth_varies
                 else ""
             )
-            lines.append(f"  distance to truth (RMS, identified entries) "
-                         f"{self.distance_to_truth:.4g}{extra}")
+            lines.append(
+                f"  distance to truth (RMS, identified entries) {self.distance_to_truth:.4g}{extra}"
+            )
         if self.distance_to_rhat is not None:
-            lines.append(f"  distance to the online estimates (RMS, identified entries) "
-                         f"{self.distance_to_rhat:.4g}")
+            lines.append(
+                f"  distance to the online estimates (RMS, identified entries) "
+                f"{self.distance_to_rhat:.4g}"
+            )
         lines.append("")
         width = max(len(n) for n in self.module_names)
         lines.append(f"  {'module':<{width}}  visited  identified  unidentified  never visited")
@@ -403,8 +406,9 @@ def decompose(
         r = np.array([rhat_tables[names[i]][s, a] for i, s, a in ent])
         distance_to_rhat = _rms((x - r)[idf.identified])
 
-    groups = [[(names[ent[j, 0]], int(ent[j, 1]), int(ent[j, 2])) for j in g]
-              for g in idf.coactive_groups]
+    groups = [
+        [(names[ent[j, 0]], int(ent[j, 1]), int(ent[j, 2])) for j in g] for g in idf.coactive_groups
+    ]
     return Decomposition(
         tables=tables,
         identified=ident,
@@ -488,9 +492,7 @@ def online_estimates(
     pend_a = np.empty(M, dtype=np.int64)
     kernels.init_state(Q, R, P, C, pend_s, pend_a, hp, code)
     data = [_replay(log, s) for s in _subjects(log, subject)]
-    if cfg.credit == "oracle" and any(
-        np.isnan(d.module_rewards[d.active]).any() for d in data
-    ):
+    if cfg.credit == "oracle" and any(np.isnan(d.module_rewards[d.active]).any() for d in data):
         raise UserError("credit='oracle' needs every active module's own reward in the log")
     for _ in range(passes):
         for d in data:

@@ -85,9 +85,7 @@ class Design:
         return np.diff(self.matrix.tocsc().indptr).astype(np.int64)
 
 
-def build_design(
-    data: ReplayData | Sequence[ReplayData], n_states: int, n_actions: int
-) -> Design:
+def build_design(data: ReplayData | Sequence[ReplayData], n_states: int, n_actions: int) -> Design:
     """The sparse design of ``G_t ~ sum_{i active} r_i(s_i, a_i)``.
 
     Parameters
@@ -113,9 +111,7 @@ def build_design(
     tt, ii = np.nonzero(active)
     flat = (ii * n_states + states[tt, ii]) * n_actions + actions[tt, ii]
     uniq, cols = np.unique(flat, return_inverse=True)
-    matrix = sp.csr_matrix(
-        (np.ones(tt.size), (tt, cols)), shape=(T, uniq.size), dtype=np.float64
-    )
+    matrix = sp.csr_matrix((np.ones(tt.size), (tt, cols)), shape=(T, uniq.size), dtype=np.float64)
     entries = np.stack(
         [uniq // (n_states * n_actions), (uniq // n_actions) % n_states, uniq % n_actions], axis=1
     ).astype(np.int64)

@@ -77,9 +77,7 @@ def _check_inputs(X, actions, mask):
             raise UserError(f"mask: expected shape {(T, A)}, got {mask.shape}")
         bad = np.flatnonzero(~mask[np.arange(T), actions])
         if bad.size:
-            raise UserError(
-                f"mask: the chosen action is unavailable at step(s) {bad[:5].tolist()}"
-            )
+            raise UserError(f"mask: the chosen action is unavailable at step(s) {bad[:5].tolist()}")
     return X, actions.astype(np.int64), mask
 
 
@@ -107,6 +105,41 @@ def softmax_loglik(theta, X, actions, mask=None) -> float:
     U = X @ np.asarray(theta, dtype=np.float64)
     U = np.where(mask, U, -np.inf)
     return float(np.sum(U[np.arange(len(actions)), actions] - logsumexp(U, axis=1)))
+
+
+def _check_attained(X, actions, mask, lo, hi, solver: str) -> None:
+    """Refuse data whose likelihood keeps rising along a direction the bounds leave open.
+
+    The maximum is not attained (it lies at infinity) iff some direction ``d``
+    allowed by the bounds' recession cone makes every chosen action at least as
+    good as every available alternative, ``(X[t, a_t] - X[t, a]) @ d >= 0``, with
+    at least one strict inequality (the choices are separable). An LP finds it.
+    """
+    import cvxpy as cp
+
+    T, A, K = X.shape
+    t_idx, a_idx = np.nonzero(mask & (np.arange(A)[None, :] != actions[:, None]))
+    if t_idx.size == 0:
+        return
+    D = X[t_idx, actions[t_idx]] - X[t_idx, a_idx]
+    d = cp.Variable(K)
+    cons = [D @ d >= 0, d >= -1, d <= 1]
+    lo_open = np.ones(K, bool) if lo is None else ~np.isfinite(lo)
+    hi_open = np.ones(K, bool) if hi is None else ~np.isfinite(hi)
+    if np.any(~lo_open):
+        cons.append(d[np.flatnonzero(~lo_open)] >= 0)
+    if np.any(~hi_open):
+        cons.append(d[np.flatnonzero(~hi_open)] <= 0)
+    scale = max(float(np.abs(D).max()), 1e-300)
+    prob = cp.Problem(cp.Maximize(cp.sum(D @ d) / scale), cons)
+    prob.solve(solver=solver)
+    if prob.status in ("optimal", "optimal_inaccurate") and prob.value > 1e-6 * t_idx.size**0.5:
+        direction = np.round(np.asarray(d.value), 6).tolist()
+        raise SolverStatusError(
+            "softmax weights: the maximum likelihood is not attained (status 'unbounded'): the "
+            f"choices are separable along theta direction {direction}; the likelihood keeps "
+            "rising that way. Give lower/upper bounds on theta."
+        )
 
 
 def certify_softmax_weights(
@@ -140,8 +173,10 @@ def certify_softmax_weights(
     Raises
     ------
     modfit.checks.SolverStatusError
-        If the solver does not reach ``optimal`` (e.g. ``unbounded`` when the
-        choices are perfectly separated and no bounds are given).
+        If the solver does not reach ``optimal``, or if the maximum is not
+        attained: the choices are separable along a direction the bounds leave
+        open (checked first with a small LP), so the likelihood rises without
+        limit and no finite weights are maximum-likelihood.
     """
     import cvxpy as cp
 
@@ -177,6 +212,7 @@ def certify_softmax_weights(
         constraints.append(theta[np.flatnonzero(f)] <= hi[f])
     if lo is not None and hi is not None and np.any(lo > hi):
         raise UserError("lower > upper for some weight")
+    _check_attained(X, actions, mask, lo, hi, solver)
     prob = cp.Problem(cp.Maximize(objective), constraints)
     t0 = time.perf_counter()
     try:
