@@ -12,7 +12,8 @@ masks (fig. 7's raster), and every ``checkpoint_every`` episodes the RMS
 error of all modules' ``Q`` against ``Q*`` of their own MDPs
 (``task.module_mdp`` + value iteration) and of their reward estimates
 ``rhat`` against the MDPs' true expected rewards, over all entries and
-weighted by the visits of active modules so far (``*_visited``).
+weighted by the active modules' visits in the last checkpoint interval
+(``*_visited``: where the agent is at that point of learning).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from sims.common import resolve, run_jobs
 
 #: Version of the per-repetition result format (part of each job's fingerprint,
 #: so runs saved by older code are recomputed, not loaded).
-RESULT_VERSION = 2
+RESULT_VERSION = 3
 
 #: The study's settings: the chapter's values, modfit's choices, quick overrides.
 SETTINGS: dict[str, dict] = {
@@ -148,9 +149,13 @@ def simulate(
     is_pred = np.array([task.is_predator(i) for i in range(task.n_modules)])
     ckpt, q_rms, r_rms, r_food, r_pred, q_vis, r_vis = [], [], [], [], [], [], []
 
+    seen = {"prev": None}
+
     def on_checkpoint(episode, ag, visits):
-        w = visits.astype(float)
-        if w.sum() == 0:  # nothing visited yet: all entries
+        now = visits.astype(float)
+        w = now - (seen["prev"] if seen["prev"] is not None else 0.0)
+        seen["prev"] = now
+        if w.sum() == 0:  # nothing visited (yet): all entries
             w[:] = 1.0
         w = w / w.sum()
         with np.errstate(over="ignore", invalid="ignore"):  # beta = 0.5 may diverge

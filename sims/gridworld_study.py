@@ -10,9 +10,9 @@ Recorded per repetition: every episode's summed reward and per-agent reward
 and active set; the RMS error between each agent's learned ``Q`` and the
 optimal ``Q*`` of its own MDP (value iteration on ``task.module_mdp``) and
 between its ``rhat`` and the MDP's true rewards, every ``checkpoint_every``
-episodes, over all 100 entries and weighted by the agent's visits so far
-(the learned policy keeps to a few cells; entries it never visits keep their
-initial values).
+episodes, over all 100 entries and weighted by the agent's visits in the
+last checkpoint interval (the learned policy keeps to a few cells; entries
+it never visits keep their initial values).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from sims.common import resolve, run_jobs
 
 #: Version of the per-repetition result format (part of each job's fingerprint,
 #: so runs saved by older code are recomputed, not loaded).
-RESULT_VERSION = 2
+RESULT_VERSION = 3
 
 #: The study's settings: the chapter's values, modfit's choices, quick overrides.
 SETTINGS: dict[str, dict] = {
@@ -139,12 +139,15 @@ def simulate(
     P, R = task.module_mdp(0)
     q_star = value_iteration(P, R, s["gamma"])
     ckpt, q_rms, r_rms, q_vis, r_vis = [], [], [], [], []
+    seen = {"prev": None}
 
     def on_checkpoint(episode, ag, visits):
         Q = ag.Q[:, :25, :4]
         Rh = ag.R[:, :25, :4]
-        w = visits[:, :25, :4].astype(float)
-        w[w.sum(axis=(1, 2)) == 0] = 1.0  # nothing visited yet: all entries
+        now = visits[:, :25, :4].astype(float)
+        w = now - (seen["prev"] if seen["prev"] is not None else 0.0)
+        seen["prev"] = now
+        w[w.sum(axis=(1, 2)) == 0] = 1.0  # nothing visited (yet): all entries
         w = w / w.sum(axis=(1, 2), keepdims=True)
         ckpt.append(episode)
         with np.errstate(over="ignore", invalid="ignore"):  # diverging large betas
