@@ -13,6 +13,9 @@ direction ``info_ref_dir``, the previous displacement direction):
   weighted by ``P`` as the predicted turn;
 - ``logp``: ``log P[t, action_t]`` of the observed candidate-turn index.
 
+Where ``P`` is flat (uniform choice) no direction is predicted; both errors
+are then the expected error of a candidate turn drawn at random.
+
 Errors are averaged over the steps of a trial, then over trials; the
 log-likelihood per step is pooled (sum over steps / number of steps). The
 ``*_moving`` errors use only steps whose displacement is at least
@@ -203,6 +206,14 @@ def step_scores(P: np.ndarray, data: ExpertData) -> pd.DataFrame:
     t_circ = np.degrees(np.arctan2(P @ np.sin(rad), P @ np.cos(rad)))
     pred_arg = wrap_deg(ref + t_arg)
     pred_circ = wrap_deg(ref + t_circ)
+    err_arg = np.abs(wrap_deg(move - pred_arg))
+    err_circ = np.abs(wrap_deg(move - pred_circ))
+    # a flat P predicts no direction: score the expected error of a random candidate turn
+    flat = np.ptp(P, axis=1) < 1e-12
+    if flat.any():
+        rand = np.abs(wrap_deg(move[flat, None] - (ref[flat, None] + turns[None, :]))).mean(axis=1)
+        err_arg[flat] = err_circ[flat] = rand
+        pred_arg[flat] = pred_circ[flat] = np.nan
     return pd.DataFrame({
         "subject": fr["subject"].astype(str).to_numpy(),
         "condition": fr["condition"].astype(str).to_numpy(),
@@ -211,8 +222,8 @@ def step_scores(P: np.ndarray, data: ExpertData) -> pd.DataFrame:
         "step": fr["step"].to_numpy(),
         "pred_dir_argmax": pred_arg,
         "pred_dir_circmean": pred_circ,
-        "err_argmax": np.abs(wrap_deg(move - pred_arg)),
-        "err_circmean": np.abs(wrap_deg(move - pred_circ)),
+        "err_argmax": err_arg,
+        "err_circmean": err_circ,
         "logp": np.log(np.maximum(P[np.arange(data.n_obs), data.actions], 1e-300)),
         "moving": fr["info_step_len"].to_numpy(float) >= MOVING_MIN_M,
     })

@@ -336,7 +336,8 @@ def plot_trajectories(path: Path, log, steps: pd.DataFrame, data_dir: Path, subj
     import matplotlib.pyplot as plt
 
     f = log.steps[log.steps["subject"].astype(str) == subject]
-    fig, axes = plt.subplots(1, 4, figsize=(16, 4.4))
+    fig, axes = plt.subplots(2, 2, figsize=(13, 11))
+    axes = axes.ravel()
     for ax, cond in zip(axes, CONDITIONS, strict=True):
         sub = f[f["condition"] == cond]
         if sub.empty:
@@ -361,10 +362,10 @@ def plot_trajectories(path: Path, log, steps: pd.DataFrame, data_dir: Path, subj
             for col, colour, lab in (("pred_dir_circmean", "tab:green", f"{variant} (held out)"),):
                 d = np.radians(pr[col].to_numpy()[sel])
                 ax.quiver(m["info_x"].to_numpy()[sel], m["info_z"].to_numpy()[sel],
-                          np.cos(d), np.sin(d), color=colour, scale=25, width=0.004, label=lab)
+                          np.cos(d), np.sin(d), color=colour, scale=14, width=0.005, label=lab)
             d = np.radians(m["info_move_dir"].to_numpy()[sel])
             ax.quiver(m["info_x"].to_numpy()[sel], m["info_z"].to_numpy()[sel], np.cos(d),
-                      np.sin(d), color="0.3", scale=25, width=0.003, alpha=0.6,
+                      np.sin(d), color="0.3", scale=14, width=0.004, alpha=0.6,
                       label="actual next step")
         ax.set_aspect("equal")
         ax.set_title(f"subject {subject}, trial {trial} ({cond})")
