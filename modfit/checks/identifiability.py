@@ -334,8 +334,11 @@ def analyse_design(
         scale = np.abs(N).max()
         identified[cols] = np.abs(N).max(axis=1) <= 1e-8 * max(scale, 1.0)
         if projected is not None:
-            basis, _ = np.linalg.qr(N)
-            projected[cols] -= basis @ (basis.T @ projected[cols])
+            # least-squares fit of x by the null directions, on the rows they touch
+            rows_u = np.flatnonzero(~identified[cols])
+            Nu = N[rows_u]
+            coef = scipy.linalg.lstsq(Nu, projected[cols[rows_u]], lapack_driver="gelsy")[0]
+            projected[cols[rows_u]] -= Nu @ coef
 
     return Identifiability(
         rank=n - null_dim,
