@@ -59,13 +59,18 @@ def grid_log():
 
 
 @pytest.fixture(scope="module")
+def grid_dec(grid_log):
+    return decompose(grid_log)
+
+
+@pytest.fixture(scope="module")
 def forage_log():
     # predators that move every step make every reward a function of (s, a)
     return simulate_log("foraging", n_episodes=150, seed=2, task_settings={"predator_period": 1})
 
 
-def test_gridworld_log_meets_rank_condition_and_gives_true_rewards(grid_log):
-    dec = decompose(grid_log)
+def test_gridworld_log_meets_rank_condition_and_gives_true_rewards(grid_dec):
+    dec = grid_dec
     assert dec.status == "optimal"
     assert dec.rank == dec.n_entries  # every visited entry identified
     assert all(dec.identified[n][dec.n_visits[n] > 0].all() for n in dec.module_names)
@@ -170,16 +175,26 @@ def test_subject_selection_and_errors(grid_log):
         decompose(grid_log, subject="nobody")
     with pytest.raises(UserError, match="lo <= hi"):
         decompose(grid_log, bounds=(1.0, 0.0))
-    assert decompose(grid_log, subject="s01").subjects == ["s01"]
+    true = {"a": np.array([[1.0]]), "b": np.array([[2.0]])}
+    log = make_log([("a",), ("a", "b")], [[{"a": 0, "b": 0}]] * 2, [[0], [0]], true)
+    steps = log.steps.copy()
+    steps["subject"] = ["s01", "s02"]
+    steps["episode"] = 0
+    two = BehaviourLog(steps, log.meta)
+    one = decompose(two, subject="s02")
+    assert one.subjects == ["s02"] and one.n_steps == 1
+    assert decompose(two).subjects == ["s01", "s02"]
 
 
-def test_online_estimates_approach_the_batch_solution_as_the_log_grows(grid_log):
-    dists = []
-    for passes in (1, 4, 16, 64):
-        rhat = online_estimates(grid_log, beta=0.2, passes=passes)
-        dists.append(decompose(grid_log, rhat=rhat).distance_to_rhat)
+def test_online_estimates_approach_the_batch_solution_as_the_log_grows(grid_log, grid_dec):
+    dec = grid_dec
+    dists = [
+        dec.distance_to(online_estimates(grid_log, beta=0.2, passes=p)) for p in (1, 4, 16, 64)
+    ]
     assert all(b < a for a, b in zip(dists, dists[1:], strict=False))
     assert dists[-1] < 0.01 < dists[0]
+    rhat = online_estimates(grid_log, beta=0.2, passes=64)
+    assert decompose(grid_log, rhat=rhat).distance_to_rhat == pytest.approx(dists[-1])
 
 
 def test_online_estimates_approach_the_batch_solution_as_beta_shrinks():
@@ -200,15 +215,19 @@ def test_online_estimates_approach_the_batch_solution_as_beta_shrinks():
     assert d_small < 0.05
 
 
-def test_agent_reward_estimates_list_is_accepted_as_rhat(grid_log):
+def test_agent_reward_estimates_list_is_accepted_as_rhat(grid_log, grid_dec):
     from modfit.agent.agent import ModularAgent
     from modfit.agent.config import AgentConfig
 
     agent = ModularAgent(AgentConfig(), grid_log.meta.modules, False)
-    dec = decompose(grid_log, rhat=agent.reward_estimates())  # all zeros
-    truth = dec.to_frame()["truth"].to_numpy()
-    assert dec.distance_to_rhat == pytest.approx(np.sqrt(np.mean(truth**2)), rel=1e-6)
-    assert "rhat" in dec.to_frame().columns
+    truth = grid_dec.to_frame()["truth"].to_numpy()
+    dist = grid_dec.distance_to(agent.reward_estimates())  # all zeros
+    assert dist == pytest.approx(np.sqrt(np.mean(truth**2)), rel=1e-6)
+    true = {"a": np.array([[1.0]]), "b": np.array([[2.0]])}
+    log = make_log([("a",), ("a", "b")], [[{"a": 0, "b": 0}]] * 2, [[0], [0]], true)
+    dec = decompose(log, rhat={"a": np.array([[0.5]]), "b": np.array([[2.0]])})
+    assert dec.distance_to_rhat == pytest.approx(np.sqrt(0.25 / 2))
+    assert list(dec.to_frame()["rhat"]) == [0.5, 2.0]
 
 
 def test_truth_from_summed_feedback_columns():

@@ -27,7 +27,7 @@ import scipy.sparse as sp
 from modfit.agent import kernels
 from modfit.agent.agent import kalman_size, table_shape
 from modfit.agent.config import AgentConfig
-from modfit.agent.spec import ReplayData
+from modfit.agent.spec import ModuleSpec, ReplayData
 from modfit.checks import check_status
 from modfit.checks.identifiability import Identifiability, analyse_design, build_design
 from modfit.errors import UserError
@@ -173,6 +173,19 @@ class Decomposition:
         for note in self.notes:
             lines.append(f"  note: {note}")
         return "\n".join(lines)
+
+    def distance_to(self, rhat) -> float | None:
+        """RMS over identified entries of ``estimate - rhat`` (no new solve).
+
+        Parameters
+        ----------
+        rhat : dict of str -> array [S, A], or list of arrays in module order
+            Other estimates of the reward tables (e.g. :func:`online_estimates`).
+        """
+        modules = [ModuleSpec(n, t.shape[0], t.shape[1]) for n, t in self.tables.items()]
+        tables = _rhat_tables(rhat, modules)
+        diffs = [(self.tables[n] - tables[n])[self.identified[n]] for n in self.module_names]
+        return _rms(np.concatenate(diffs))
 
     def to_frame(self) -> pd.DataFrame:
         """One row per visited entry.
