@@ -56,7 +56,7 @@ SETTINGS: dict[str, dict] = {
         "kalman_sigma_obs2": 1.0,
         "kalman_q": 0.0,
         "n_episodes": 3000,
-        "n_reps": 5,
+        "n_reps": 10,
         "checkpoint_every": 50,
         "workers": 2,
     },
