@@ -130,3 +130,28 @@ def test_vonmises_small_concentration_is_the_cosine_term():
     p_vm = vm.step_probabilities({**base, "kappa": 3.0 / nu, "nu": nu}, data)
     p_cos = cos.step_probabilities({**base, "kappa": 3.0}, data)
     np.testing.assert_allclose(p_vm, p_cos, atol=1e-5)
+
+
+@pytest.mark.skipif(not VR.exists(), reason=f"walkway VR data not found at {VR}")
+def test_certify_flag_reports_a_zero_gap_at_the_optimum(tmp_path):
+    import pandas as pd
+
+    from modfit.cli.main import main
+
+    out = tmp_path / "fits.csv"
+    code = main(["fit", str(VR / "subj32"), "--model", "walkway-expert", "--certify",
+                 "--starts", "3", "--out", str(out), "--no-progress"])
+    assert code == 0
+    table = pd.read_csv(out)
+    assert (table["cert_status"] == "optimal").all()
+    # the optimiser's weights are within a hair of the certified maximum
+    assert table["cert_gap"].abs().max() < 1e-3
+
+
+def test_certify_refuses_the_latent_model():
+    from modfit.checks.expert_certify import certify_result
+    from modfit.errors import UserError
+    from modfit.models.registry import get_model
+
+    with pytest.raises(UserError, match="--certify"):
+        certify_result(None, None, get_model("walkway-expert-latent"))

@@ -106,7 +106,7 @@ def run(args) -> int:
             except ModelSpecError as exc:
                 raise UserError(str(exc)) from exc
         if args.certify:
-            from modfit.models.expert import certify_result
+            from modfit.checks.expert_certify import certify_result
 
             certify_result(result, log, get_model(model))
         print(result.summary())
