@@ -50,6 +50,10 @@ def test_small_study_recovers_alpha_and_tau(serial_study):
     assert p["identifiable"].all()
     t = serial_study.recovery_
     assert t["error"].isna().all()
+    # MLE reaches at least the likelihood of the generating parameters
+    assert np.isfinite(t["loglik_true"]).all()
+    assert not t["missed_optimum"].any()
+    assert (t["loglik"] >= t["loglik_true"] - 1e-3).all()
     # true values are drawn inside the bounds and differ between subjects
     assert t["true_alpha"].between(0, 1).all() and t["true_alpha"].nunique() == 10
 

@@ -52,6 +52,10 @@ __all__ = [
 R_MIN = 0.5
 BOUND_MAX = 0.5
 
+#: A fit whose log-likelihood is more than this below the log-likelihood at
+#: the generating parameters missed the maximum (``missed_optimum``).
+MISSED_TOL = 1e-3
+
 #: Tasks whose length is set in trials (``n_trials``, one session or block per
 #: episode); the others are set in episodes.
 TRIAL_TASKS = ("bimanual", "bandit")
@@ -193,11 +197,30 @@ def run_item(item: WorkItem) -> dict:
                     by_condition=False, progress=False,
                 )
             rec["fits"][spec.model] = _fit_record(res, spec)
+            if spec.model == item.generating:
+                rec["loglik_true"] = loglik_at(log, item, spec)
     except Exception as exc:  # one bad subject must not end a study
         tb = traceback.format_exception(exc)
         rec["error"] = f"{type(exc).__name__}: {exc} | " + "".join(tb[-3:]).strip()[-800:]
     rec["seconds"] = time.perf_counter() - t0
     return rec
+
+
+def loglik_at(log, item: WorkItem, spec: FitSpec) -> float:
+    """Log-likelihood of the simulated data at the generating parameters.
+
+    An MLE fit should reach at least this value; a fit below it means the
+    optimiser missed the maximum (not that the parameter is unidentifiable).
+    """
+    from modfit.models.registry import get_model
+
+    m = get_model(spec.model)
+    s = m.spec(log.meta)
+    values = {p.name: p.default for p in s.parameters}
+    values.update(spec.fixed)
+    values.update(item.true)
+    theta = np.array([float(values[n]) for n in s.names])
+    return float(s.loglik(theta, m.prepare(log, item.subject)))
 
 
 def subject_seeds(seed: int, n: int) -> tuple[int, list[np.random.SeedSequence]]:
@@ -290,8 +313,15 @@ def run_study(
 # -----------------------------------------------------------------------------
 # tables
 # -----------------------------------------------------------------------------
-def recovery_table(records: Sequence[dict], model: str, free: Sequence[str]) -> pd.DataFrame:
-    """``recovery.csv``: per subject, true, fitted and SE of each free parameter; fit flags."""
+def recovery_table(
+    records: Sequence[dict], model: str, free: Sequence[str], method: str = "mle"
+) -> pd.DataFrame:
+    """``recovery.csv``: per subject, true, fitted and SE of each free parameter; fit flags.
+
+    ``loglik_true`` is the log-likelihood at the generating parameters;
+    ``missed_optimum`` (MLE only; always False for MAP, whose mode need not
+    beat the truth's likelihood) marks fits more than ``MISSED_TOL`` below it.
+    """
     rows = []
     for r in records:
         fr = r["fits"].get(model) or {}
@@ -299,8 +329,11 @@ def recovery_table(records: Sequence[dict], model: str, free: Sequence[str]) -> 
         row.update({f"true_{n}": float(r["true"].get(n, np.nan)) for n in free})
         row.update({f"fit_{n}": float(fr.get("params", {}).get(n, np.nan)) for n in free})
         row.update({f"se_{n}": float(fr.get("se", {}).get(n, np.nan)) for n in free})
+        ll, ll_true = float(fr.get("loglik", np.nan)), float(r.get("loglik_true", np.nan))
         row.update(
-            loglik=float(fr.get("loglik", np.nan)),
+            loglik=ll,
+            loglik_true=ll_true,
+            missed_optimum=bool(method == "mle" and ll < ll_true - MISSED_TOL),
             n_obs=int(fr.get("n_obs", r.get("n_steps", 0)) or 0),
             bic=float(fr.get("bic", np.nan)),
             lme=float(fr.get("lme", np.nan)),
@@ -333,7 +366,8 @@ def parameter_summary(
 
     Columns: ``parameter, distribution, n, pearson_r, spearman_rho, bias``
     (mean of fit - true), ``rmse``, ``true_sd``, ``share_at_bound``,
-    ``share_converged``, ``identifiable`` and ``reason``. The rule:
+    ``share_converged``, ``share_missed_optimum`` (MLE fits whose loglik is
+    below the loglik at the truth), ``identifiable`` and ``reason``. The rule:
     not identifiable when ``pearson_r < R_MIN`` (or undefined) or
     ``share_at_bound > BOUND_MAX``.
     """
@@ -354,6 +388,11 @@ def parameter_summary(
             reasons.append(f"r = {r:.2f} < {R_MIN}")
         if np.isfinite(at_b) and at_b > BOUND_MAX:
             reasons.append(f"{at_b:.0%} of fits at a bound")
+        missed = (float(ok["missed_optimum"].astype(bool).mean())
+                  if "missed_optimum" in ok and len(ok) else float("nan"))
+        note = reasons + ([f"optimiser missed the maximum in {missed:.0%} of fits "
+                           "(loglik below the truth's): try more --starts"]
+                          if reasons and np.isfinite(missed) and missed > 0 else [])
         rows.append({
             "parameter": n,
             "distribution": (distributions or {}).get(n, ""),
@@ -365,8 +404,9 @@ def parameter_summary(
             "true_sd": float(np.std(t[good], ddof=1)) if good.sum() > 1 else float("nan"),
             "share_at_bound": at_b,
             "share_converged": float(ok["converged"].mean()) if len(ok) else float("nan"),
+            "share_missed_optimum": missed,
             "identifiable": not reasons,
-            "reason": "; ".join(reasons),
+            "reason": "; ".join(note),
         })
     return pd.DataFrame(rows)
 
@@ -543,7 +583,7 @@ def parameter_recovery(
         store = StudyStore(out, settings, "parameter-recovery")
         store.write_study(status="running")
     records, timing = run_study(items, store, executor, progress, f"recover {space.model}")
-    table = recovery_table(records, space.model, space.free)
+    table = recovery_table(records, space.model, space.free, method)
     params = parameter_summary(table, space.free, space.distributions)
     corr = correlation_table(table, space.free)
     result = ParameterRecovery(table, params, corr, settings, timing, records,
