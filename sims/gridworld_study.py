@@ -207,7 +207,8 @@ def run(
     """
     s = resolve(SETTINGS if settings is None else settings, quick)
     conds = conditions(s)
-    sim_keys = {k: v for k, v in s.items() if k not in ("workers",)}
+    # a repetition does not depend on how many there are or on the worker count
+    sim_keys = {k: v for k, v in s.items() if k not in ("workers", "n_reps")}
     jobs = [
         (f"gridworld_{name}_rep{r}", {"settings": sim_keys, "agent": agent, "seed": seed, "rep": r,
           "version": RESULT_VERSION})

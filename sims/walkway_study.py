@@ -244,7 +244,8 @@ def run(
         ``settings`` (flat) and ``results``: one dict per repetition.
     """
     s = resolve(SETTINGS if settings is None else settings, quick)
-    sim_keys = {k: v for k, v in s.items() if k not in ("workers",)}
+    # a repetition does not depend on how many there are or on the worker count
+    sim_keys = {k: v for k, v in s.items() if k not in ("workers", "n_reps")}
     jobs = [
         (f"walkway_rep{r}", {"settings": sim_keys, "seed": seed, "rep": r,
                              "version": RESULT_VERSION})
