@@ -226,6 +226,7 @@ def step_scores(P: np.ndarray, data: ExpertData) -> pd.DataFrame:
         "err_circmean": err_circ,
         "logp": np.log(np.maximum(P[np.arange(data.n_obs), data.actions], 1e-300)),
         "moving": fr["info_step_len"].to_numpy(float) >= MOVING_MIN_M,
+        "argmax_turns": (t_arg != 0) & ~flat,
     })
 
 
@@ -309,6 +310,7 @@ def summarise(steps: pd.DataFrame) -> pd.DataFrame:
             "err_argmax_moving": mov["err_argmax"].mean().mean(),
             "err_circmean_moving": mov["err_circmean"].mean().mean(),
             "loglik_per_step": df["logp"].sum() / len(df),
+            "share_argmax_turns": df["argmax_turns"].mean(),
             "n_trials": by_trial.ngroups,
             "n_steps": len(df),
         })

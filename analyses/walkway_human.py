@@ -494,6 +494,12 @@ def run(data_dir: Path, out_dir: Path, *, quick: bool = False, jobs: int = 1, se
     comps = pd.concat([cv.versus(trials, v.name) for v in variants if v.name != "keep_going"],
                       ignore_index=True)
     comps.to_csv(out_dir / "heldout_vs_keep_going.csv", index=False)
+    comps_vm = None
+    if "keep_going_vm" in {v.name for v in variants}:
+        comps_vm = pd.concat(
+            [cv.versus(trials, v, "keep_going_vm") for v in ("path_persist", "expert", "expert_vm")
+             if v in {x.name for x in variants}], ignore_index=True)
+        comps_vm.to_csv(out_dir / "heldout_vs_keep_going_vm.csv", index=False)
     timings["heldout_s"] = time.perf_counter() - t
 
     # the reader's path angle as is (the model with persistence only)
@@ -599,6 +605,8 @@ def run(data_dir: Path, out_dir: Path, *, quick: bool = False, jobs: int = 1, se
         "heldout": {
             "by_condition": by_cond(summary),
             "vs_keep_going": _records(comps, list(comps.columns)),
+            "vs_keep_going_vm": None if comps_vm is None else _records(
+                comps_vm, list(comps_vm.columns)),
             "beats_keep_going": beats,
         },
         "in_sample": {"by_condition": by_cond(in_sample)},
@@ -700,9 +708,11 @@ def render(res: dict, command: str) -> str:
                 continue
             rows.append((c, k, _f(r["err_argmax"], 1), _f(r["err_circmean"], 1),
                          _f(r["err_argmax_moving"], 1), _f(r["err_circmean_moving"], 1),
-                         _f(r["loglik_per_step"], 3), int(r["n_trials"]), int(r["n_steps"])))
+                         _f(r["loglik_per_step"], 3), _f(r["share_argmax_turns"], 2),
+                         int(r["n_trials"]), int(r["n_steps"])))
     L.append(_table(["condition", "variant", "err argmax", "err circ. mean", "err argmax, moving",
-                     "err circ. mean, moving", "loglik/step", "trials", "steps"], rows) + "\n")
+                     "err circ. mean, moving", "loglik/step", "argmax turns", "trials", "steps"],
+                    rows) + "\n")
     L.append(f"Uniform choice has log-likelihood per step -ln 16 = {-math.log(16):.3f}.\n")
     L.append("### Against keep going, trial by trial\n")
     rows = []
@@ -719,6 +729,18 @@ def render(res: dict, command: str) -> str:
              "p = two-sided Wilcoxon signed-rank test over trials.\n")
     L.append(_table(["condition", "variant", "d err argmax", "share", "p", "d err circ.",
                      "share", "p", "d loglik/step", "share", "p"], rows) + "\n")
+    vm = res["heldout"].get("vs_keep_going_vm")
+    if vm:
+        L.append("### Against the persistence-only model with the same turning cost\n")
+        L.append("`keep_going_vm` (von Mises turning cost, no module) predicts the same direction "
+                 "as keep going but is the fair probabilistic baseline of `expert_vm`: the "
+                 "difference in log-likelihood is what the modules add.\n")
+        L.append(_table(["condition", "variant", "d err argmax", "p", "d err circ.", "p",
+                         "d loglik/step", "share", "p"],
+                        [(r["condition"], r["variant"], _f(r["d_err_argmax"], 2),
+                          _f(r["p_err_argmax"], 3), _f(r["d_err_circmean"], 2),
+                          _f(r["p_err_circmean"], 3), _f(r["d_loglik_per_step"], 3),
+                          _f(r["better_loglik"], 2), _f(r["p_loglik"], 3)) for r in vm]) + "\n")
     beats = res["heldout"]["beats_keep_going"]
     L.append("Where the modular model beats keep going (held-out condition means):\n")
     for k in ("expert", "expert_vm", "zhang"):
@@ -807,6 +829,37 @@ def render(res: dict, command: str) -> str:
     L.append(_table(["instructed"] + order,
                     [(o,) + tuple(row) for o, row in zip(order, lat["confusion"]["counts"],
                                                          strict=True)]) + "\n")
+    L.append("## What was tried, and what changed\n")
+    kg, ex, vmr = (ho["all"].get(k, {}) for k in ("keep_going", "expert", "expert_vm"))
+    zh = ho["all"].get("zhang", {})
+    L.append(
+        "- The Zhang et al. model without persistence is far from keep going out of sample "
+        f"(all conditions: {_f(zh.get('err_argmax'), 1)} vs {_f(kg.get('err_argmax'), 1)} deg), "
+        "and also on its own fitted trials (table above), so the original study's 17-27 deg are "
+        "not reproduced with these features; its fits are also ill-conditioned (many discounts at "
+        "a bound, weight and discount trading off).\n"
+        "- Adding `kappa cos(turn)` (`walkway-expert`) brings the model to keep going but not "
+        f"past it ({_f(ex.get('err_argmax'), 1)} / {_f(ex.get('err_circmean'), 1)} deg argmax / "
+        "circular mean): `cos` is too flat near 0, so its most probable candidate is a turn on "
+        f"{_f(100 * ex.get('share_argmax_turns', math.nan), 0)} % of held-out steps, mostly "
+        "wrongly; people's turns are a sharp peak at 0 with heavy tails.\n"
+        "- A turning cost with its own concentration, `kappa exp(nu (cos(turn) - 1))`, fitted "
+        f"with the rest (`walkway-expert-vm`): {_f(vmr.get('err_argmax'), 1)} / "
+        f"{_f(vmr.get('err_circmean'), 1)} deg, log-likelihood per step "
+        f"{_f(vmr.get('loglik_per_step'), 3)} vs keep going's "
+        f"{_f(kg.get('loglik_per_step'), 3)} (cos) and "
+        f"{_f(ho['all'].get('keep_going_vm', {}).get('loglik_per_step'), 3)} (von Mises). "
+        "In angle it ties with keep going (see the paired tests); in likelihood it is clearly "
+        "better, i.e. the modules do carry information about the next step, but not enough to "
+        "move the single best guess of a 22.5-deg grid away from 'straight on' often and "
+        f"correctly (its argmax turns on {_f(100 * vmr.get('share_argmax_turns', math.nan), 0)} "
+        "% of steps).\n"
+        "- With free discounts the normalised weights are not interpretable (target weights at "
+        "the upper bound of 50 with discounts near 1: an almost flat target value); with the "
+        f"discounts fixed at {st['fixed_gamma']} they are, and that is the fit the key claim "
+        "should be read from.\n"
+        "- Half the trials are walked against the waypoint order (section 'Data'); before the "
+        "fix the path module pointed backwards there.\n")
     L.append("## Figures\n")
     L.append("`trajectories.png` (one trial per condition of subject 31 with the held-out "
              "`expert_vm` headings), `normalised_weights.png`, `heldout_errors.png` in the "
