@@ -78,8 +78,12 @@ def winners_table(fits: pd.DataFrame, models: Sequence[str], records: Sequence[d
     """``winners.csv``: per dataset the winning model by BIC and by LME, with margins.
 
     ``delta_bic`` is the runner-up's BIC minus the winner's (> 0); ``delta_lme``
-    the winner's LME minus the runner-up's. A dataset where no model has a
-    finite value has no winner (empty).
+    the winner's LME minus the runner-up's. As in
+    :func:`modfit.fitting.compare.compare`, a dataset has a winner only when
+    every model has a finite value (a NaN LME comes from a Hessian that is not
+    positive definite, often a fit at a bound; leaving that model out would
+    hand the dataset to another); otherwise the winner is empty and
+    ``no_winner_<bic|lme>`` names the models without a value.
     """
     truth = {r["key"]: r["true"] for r in records}
     names = sorted({n for t in truth.values() for n in t})
@@ -91,16 +95,15 @@ def winners_table(fits: pd.DataFrame, models: Sequence[str], records: Sequence[d
         for col, best_low in (("bic", True), ("lme", False)):
             v = g[col].to_numpy(float)
             fin = np.isfinite(v)
-            if not fin.any():
+            row[f"no_winner_{col}"] = " ".join(m for m, f in zip(models, fin, strict=True)
+                                               if not f)
+            if not fin.all():
                 row[f"winner_{col}"], row[f"delta_{col}"] = None, float("nan")
                 continue
             score = np.where(fin, v if best_low else -v, np.inf)
             order = np.argsort(score, kind="stable")
             row[f"winner_{col}"] = models[order[0]]
-            row[f"delta_{col}"] = (
-                float(score[order[1]] - score[order[0]])
-                if fin.sum() > 1 else float("nan")
-            )
+            row[f"delta_{col}"] = float(score[order[1]] - score[order[0]])
         row.update({f"true_{n}": float(truth[key].get(n, np.nan)) for n in names})
         rows.append(row)
     return pd.DataFrame(rows)
@@ -174,6 +177,9 @@ class ModelRecovery:
             self.confusion_bic_.to_string(float_format=fmt),
             "confusion p(fitted | simulated) by LME:",
             self.confusion_lme_.to_string(float_format=fmt),
+            f"datasets without a winner (a model with no finite value): "
+            f"BIC {int(self.winners_['winner_bic'].isna().sum())}, "
+            f"LME {int(self.winners_['winner_lme'].isna().sum())} of {len(self.winners_)}",
         ])
 
 
@@ -314,5 +320,7 @@ def write_outputs(result: ModelRecovery, store: StudyStore, plots: bool = True) 
         status="complete",
         timing=result.timing_,
         failed=[r["key"] for r in result.records_ if r.get("error")],
+        no_winner={ev: int(result.winners_[f"winner_{ev}"].isna().sum())
+                   for ev in ("bic", "lme")},
         outputs=outputs,
     )
