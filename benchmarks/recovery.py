@@ -2,7 +2,8 @@
 
 Run: ``python benchmarks/recovery.py [--quick]``. Prints (measured in this one
 run, so the ratio is what to read; absolute numbers depend on the machine and
-its load):
+its load; on a busy machine the ratio is well below the worker count, and
+"subjects running at once" shows whether the workers overlapped at all):
 
 1. subjects simulated and fitted per second in a bimanual parameter-recovery
    study (model ``bimanual-decomposed``, 300 trials, 3 starts), serially and on
@@ -42,18 +43,21 @@ def throughput(n_subjects: int, n_trials: int) -> None:
             out = Path(tmp) / label.split()[0]
             t0 = time.perf_counter()
             with ex:
-                parameter_recovery("bimanual", "bimanual-decomposed", executor=ex, out=out,
-                                   **common)
+                res = parameter_recovery("bimanual", "bimanual-decomposed", executor=ex,
+                                         out=out, **common)
             wall = time.perf_counter() - t0
+            busy = sum(r["seconds"] for r in res.records_)
             rates[label] = n_subjects / wall
             print(f"  {label:24s} {n_subjects} subjects in {wall:6.2f} s = "
-                  f"{rates[label]:.2f} subjects/s (wall, pool start-up included)")
+                  f"{rates[label]:.2f} subjects/s (wall, pool start-up included); "
+                  f"subjects running at once on average: {busy / wall:.2f}")
         same = all(
             (Path(tmp) / "1" / f).read_text() == (Path(tmp) / "2" / f).read_text()
             for f in ("recovery.csv", "parameters.csv", "correlations.csv")
         )
     r1, r2 = rates.values()
-    print(f"  ratio 2 workers / 1 worker: {r2 / r1:.2f}   (tables identical: {same})")
+    print(f"  ratio 2 workers / 1 worker: {r2 / r1:.2f}   (tables identical: {same}; "
+          f"load average now {os.getloadavg()[0]:.2f}: other processes share the CPUs)")
 
 
 def certification(n_episodes: int) -> None:
