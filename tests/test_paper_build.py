@@ -1,0 +1,140 @@
+"""The paper builds from the analyses' quick outputs; missing outputs and keys fail clearly.
+
+The quick build runs once per session into ``.modfit-cache/paper-quick`` (or
+``$MODFIT_PAPER_QUICK_OUT``); the analyses resume there, so a second session
+takes seconds. The first takes about two minutes on 2 cores.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:  # paper/ is not an installed package: run from the repository
+    sys.path.insert(0, str(REPO))
+
+from paper import build as pb  # noqa: E402
+WALKWAY_DATA = REPO.parent / "shared" / "data" / "walkway-vr"
+
+
+@pytest.fixture(scope="module")
+def quick_build():
+    if not WALKWAY_DATA.is_dir():
+        pytest.skip(f"walkway VR data not found in {WALKWAY_DATA}")
+    out = Path(os.environ.get("MODFIT_PAPER_QUICK_OUT", REPO / ".modfit-cache" / "paper-quick"))
+    lines: list[str] = []
+    result = pb.build(out, quick=True, jobs=2, walkway_data=WALKWAY_DATA, pdf=False,
+                      log=lines.append)
+    return out, result, lines
+
+
+def test_quick_build_fills_everything(quick_build):
+    out, result, lines = quick_build
+    text = (out / "paper.md").read_text(encoding="utf-8")
+    assert not re.search(r"\{\{|\}\}|\[\[|\]\]", text), "unfilled placeholder in paper.md"
+    assert "??" not in text
+    # every stage and step was timed and printed
+    for name in [s.name for s in pb.STAGES] + ["fill", "html", "total"]:
+        assert name in result["timings_s"]
+    assert any(line.startswith("[paper] fill:") for line in lines)
+    # every number placeholder resolved to a finite value
+    records = json.loads((out / "values.json").read_text(encoding="utf-8"))
+    numbers = [r for r in records if r["number"]]
+    assert len(numbers) > 200
+    bad = [r["placeholder"] for r in numbers if not math.isfinite(float(r["value"]))]
+    assert not bad, bad
+
+
+def test_quick_build_images_exist_and_html_is_self_contained(quick_build):
+    out, _, _ = quick_build
+    text = (out / "paper.md").read_text(encoding="utf-8")
+    images = pb.image_paths(text)
+    assert len(images) >= 12
+    for src in images:
+        assert src.startswith("outputs/"), src  # every figure comes from an analysis
+        assert (out / src).is_file(), src
+    page = (out / "paper.html").read_text(encoding="utf-8")
+    assert page.count("<img src=\"data:image/png;base64,") == len(images)
+    assert "<table>" in page and "<h2" in page and "<pre><code>" in page
+
+
+def test_from_outputs_rebuilds_fast(quick_build, tmp_path):
+    out, _, _ = quick_build
+    res = pb.build(tmp_path / "b", quick=True, from_outputs=out / "outputs", pdf=False,
+                   log=lambda m: None)
+    assert res["timings_s"]["total"] < 30
+    assert (tmp_path / "b" / "paper.md").read_text(encoding="utf-8") == (
+        out / "paper.md").read_text(encoding="utf-8")
+    assert not (tmp_path / "b" / "outputs" / "fig3_4" / "runs").exists()  # caches not copied
+
+
+def test_missing_output_file_is_named(quick_build, tmp_path):
+    out, _, _ = quick_build
+    src = tmp_path / "src"
+    shutil.copytree(out / "outputs", src, ignore=shutil.ignore_patterns("runs", "subjects"))
+    (src / "fig9_10" / "findings.json").unlink()
+    with pytest.raises(pb.BuildError, match=r"missing output file.*fig9_10.findings\.json"):
+        pb.build(tmp_path / "b", quick=True, from_outputs=src, pdf=False, log=lambda m: None)
+    # a missing image is named too
+    shutil.copy2(out / "outputs" / "fig9_10" / "findings.json", src / "fig9_10" / "findings.json")
+    (src / "fig5_7" / "fig7.png").unlink()
+    with pytest.raises(pb.BuildError, match=r"missing image .*fig7\.png"):
+        pb.build(tmp_path / "c", quick=True, from_outputs=src, pdf=False, log=lambda m: None)
+
+
+def test_missing_key_is_named(quick_build, tmp_path):
+    out, _, _ = quick_build
+    tpl = tmp_path / "m.md"
+    tpl.write_text("# t\n\nA {{ fig3_4.no_such_key :.1f}} and {{ walkway.latent.chance :.2f}}.\n"
+                   "B [[ fig3_4.nope ? x :: y ]].\n", encoding="utf-8")
+    with pytest.raises(pb.BuildError) as e:
+        pb.build(tmp_path / "b", quick=True, from_outputs=out / "outputs", manuscript=tpl,
+                 pdf=False, log=lambda m: None)
+    msg = str(e.value)
+    assert "2 problem(s)" in msg and "no_such_key" in msg and "nope" in msg
+    assert "findings.json" in msg  # says where it looked
+
+
+def test_cli_error_exit_status(tmp_path, capsys):
+    assert pb.main(["--from-outputs", str(tmp_path / "empty"), "--out", str(tmp_path / "b"),
+                    "--no-pdf"]) == 2
+    assert "no such folder" in capsys.readouterr().err
+
+
+def test_template_expressions(tmp_path):
+    d = tmp_path / "outputs"
+    for s in pb.STAGES:
+        (d / s.name).mkdir(parents=True)
+        (d / s.name / s.main).write_text(json.dumps(
+            {"quick": True, "a": {"beta0.1": 2.5, "n": 3, "ok": True, "none": None},
+             "l": [1.0, 4.0]}), encoding="utf-8")
+    (d / "fig3_4" / "t.csv").write_text("condition,x\nbeta0.1,7.25\nvariance,8\n",
+                                        encoding="utf-8")
+    tpl = pb.Template(pb.Values(d))
+    got = tpl.fill("{{ fig3_4.a.beta0.1 :.2f}} {{ ( fig3_4.a.beta0.1 - 1 ) * 100 :.0f}} "
+                   "{{ len( fig3_4.l ) }} {{ fig3_4.l.1 }} [[ fig3_4.a.ok ? Y{{ fig3_4.a.n }} :: N ]] "
+                   "{{ fig3_4/t.csv[condition=variance].x }} {{ fig3_4.a.none :.2f ?? NA }} "
+                   "{{ recovery.a.n / 4 :.0%}}<!-- dropped -->")
+    assert got == "2.50 150 2 4 Y3 8 NA 75%"
+    assert not tpl.errors
+    tpl.fill("{{ fig3_4.a.none :.2f}}")
+    assert "null" in tpl.errors[-1]
+
+
+def test_markdown_to_html():
+    page = pb.markdown_to_html("# T\n\nSome *em* and **strong** `a_b*c*`.\n\n- one\n- two\n\n"
+                               "| a | b |\n|---|---|\n| 1 | 2 |\n\n```\nx < y\n```\n")
+    assert "<h1 id=\"t\">T</h1>" in page
+    assert "<em>em</em>" in page and "<strong>strong</strong>" in page
+    assert "<code>a_b*c*</code>" in page
+    assert "<ul><li>one</li><li>two</li></ul>" in page
+    assert "<td>1</td>" in page and "<th>a</th>" in page
+    assert "x &lt; y" in page
