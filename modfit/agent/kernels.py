@@ -1,7 +1,7 @@
 """Compiled step kernels of the modular agent (numba).
 
 One definition of the model serves the simulator and the likelihood: both call
-:func:`action_logprobs` / :func:`act` to score or choose an action and
+:func:`action_logprob` / :func:`act` to score or choose an action and
 :func:`learn_step` to learn from its outcome. The plain-Python reference of every
 function here is in :mod:`modfit.agent.reference`; tests compare them.
 
@@ -10,6 +10,11 @@ Array conventions (see ``docs/architecture.md``): ``Q``, ``R`` (reward estimates
 covariance ``[M*S*A, M*S*A]`` of the Kalman rule (``[1, 1]`` otherwise);
 ``pend_s``/``pend_a`` hold each module's transition waiting for its SARSA target
 (-1 when none). ``hp`` is ``AgentConfig.packed()``.
+
+The likelihood loop works on whole [T, M] arrays and a row index (`_row_*`,
+inlined): no per-step array views, which cost more than the arithmetic. The
+1-D functions (`act`, `action_logprob`, `credit_update`, `learn_step`) serve
+the simulator with the same code.
 
 Order of one step (MODEL.md 2-5), the same in simulation and replay:
 
@@ -56,72 +61,83 @@ def init_state(Q, R, P, C, pend_s, pend_a, hp, credit):
     pend_a[:] = -1
 
 
-@njit(cache=True)
-def _log_softmax(logits, n, out):
-    m = logits[0]
-    for a in range(1, n):
-        if logits[a] > m:
-            m = logits[a]
-    z = 0.0
-    for a in range(n):
-        z += np.exp(logits[a] - m)
-    lz = m + np.log(z)
-    for a in range(n):
-        out[a] = logits[a] - lz
-
-
-@njit(cache=True)
-def shared_logprobs(Q, states, active, n_actions, tau, out):
-    """Log-probabilities of the shared actions, eq. 10, into ``out[:n_actions]``."""
-    for a in range(n_actions):
-        out[a] = 0.0
-    for i in range(active.shape[0]):
-        if active[i]:
-            s = states[i]
-            for a in range(n_actions):
-                out[a] += Q[i, s, a]
-    for a in range(n_actions):
-        out[a] /= tau
-    _log_softmax(out, n_actions, out)
-
-
-@njit(cache=True)
-def module_logprobs(Q, i, s, n_actions, tau, out):
-    """Log-probabilities of module ``i``'s own actions (separate action spaces)."""
-    for a in range(n_actions):
-        out[a] = Q[i, s, a] / tau
-    _log_softmax(out, n_actions, out)
-
-
-@njit(cache=True)
-def action_logprob(Q, states, actions, active, n_actions, tau, shared, work):
-    """Log-probability of the step's action(s) under the current values."""
+@njit(cache=True, inline="always")
+def _row_logprob(Q, states, actions, active, t, n_actions, tau, shared, work):
+    """Log-probability of row ``t``'s action(s), eq. 10 (``work``: scratch of size A)."""
+    M = active.shape[1]
     if shared:
         first = -1
-        for i in range(active.shape[0]):
-            if active[i]:
+        for i in range(M):
+            if active[t, i]:
                 first = i
                 break
         if first < 0:
             return 0.0
-        shared_logprobs(Q, states, active, n_actions[first], tau, work)
-        return work[actions[first]]
+        n = n_actions[first]
+        for a in range(n):
+            work[a] = 0.0
+        for i in range(M):
+            if active[t, i]:
+                s = states[t, i]
+                for a in range(n):
+                    work[a] += Q[i, s, a]
+        top = -np.inf
+        for a in range(n):
+            work[a] /= tau
+            if work[a] > top:
+                top = work[a]
+        z = 0.0
+        for a in range(n):
+            z += np.exp(work[a] - top)
+        return work[actions[t, first]] - top - np.log(z)
     total = 0.0
-    for i in range(active.shape[0]):
-        if active[i]:
-            module_logprobs(Q, i, states[i], n_actions[i], tau, work)
-            total += work[actions[i]]
+    for i in range(M):
+        if active[t, i]:
+            s = states[t, i]
+            n = n_actions[i]
+            top = -np.inf
+            for a in range(n):
+                work[a] = Q[i, s, a] / tau
+                if work[a] > top:
+                    top = work[a]
+            z = 0.0
+            for a in range(n):
+                z += np.exp(work[a] - top)
+            total += work[actions[t, i]] - top - np.log(z)
     return total
 
 
 @njit(cache=True)
-def _sample(logp, n, u):
+def _sample(work, n, top, z, u):
+    """Index drawn by ``u`` from probabilities ``exp(work - top) / z``."""
     c = 0.0
     for a in range(n):
-        c += np.exp(logp[a])
+        c += np.exp(work[a] - top) / z
         if u < c:
             return a
     return n - 1
+
+
+@njit(cache=True, inline="always")
+def _softmax_terms(work, n):
+    top = -np.inf
+    for a in range(n):
+        if work[a] > top:
+            top = work[a]
+    z = 0.0
+    for a in range(n):
+        z += np.exp(work[a] - top)
+    return top, z
+
+
+@njit(cache=True)
+def action_logprob(Q, states, actions, active, n_actions, tau, shared, work):
+    """Log-probability of one step's action(s) under the current values (1-D arrays)."""
+    M = active.shape[0]
+    return _row_logprob(
+        Q, states.reshape((1, M)), actions.reshape((1, M)), active.reshape((1, M)), 0,
+        n_actions, tau, shared, work,
+    )
 
 
 @njit(cache=True)
@@ -132,37 +148,48 @@ def act(Q, states, active, n_actions, tau, shared, rng, actions_out, work):
     module order) for separate actions. ``actions_out`` gets -1 for inactive
     modules and, with shared actions, the same action for every active module.
     """
-    total = 0.0
+    M = active.shape[0]
+    for i in range(M):
+        actions_out[i] = -1
     if shared:
         first = -1
-        for i in range(active.shape[0]):
-            actions_out[i] = -1
-            if active[i] and first < 0:
+        for i in range(M):
+            if active[i]:
                 first = i
+                break
         if first < 0:
             return 0.0
         n = n_actions[first]
-        shared_logprobs(Q, states, active, n, tau, work)
-        a = _sample(work, n, rng.random())
-        for i in range(active.shape[0]):
+        for a in range(n):
+            work[a] = 0.0
+        for i in range(M):
+            if active[i]:
+                for a in range(n):
+                    work[a] += Q[i, states[i], a]
+        for a in range(n):
+            work[a] /= tau
+        top, z = _softmax_terms(work, n)
+        a = _sample(work, n, top, z, rng.random())
+        for i in range(M):
             if active[i]:
                 actions_out[i] = a
-        return work[a]
-    for i in range(active.shape[0]):
-        actions_out[i] = -1
+        return work[a] - top - np.log(z)
+    total = 0.0
+    for i in range(M):
         if active[i]:
             n = n_actions[i]
-            module_logprobs(Q, i, states[i], n, tau, work)
-            a = _sample(work, n, rng.random())
+            for a in range(n):
+                work[a] = Q[i, states[i], a] / tau
+            top, z = _softmax_terms(work, n)
+            a = _sample(work, n, top, z, rng.random())
             actions_out[i] = a
-            total += work[a]
+            total += work[a] - top - np.log(z)
     return total
 
 
-@njit(cache=True)
-def credit_update(R, P, C, states, actions, active, G, own_r, hp, credit):
-    """Update the active modules' reward estimates from the global reward G."""
-    M, S, A = R.shape
+@njit(cache=True, inline="always")
+def _row_credit(R, P, C, states, actions, active, t, G, own_r, hp, credit):
+    M = active.shape[1]
     beta = hp[HP_BETA]
     sigma2 = hp[HP_SIGMA_OBS2]
     qn = hp[HP_Q]
@@ -170,14 +197,14 @@ def credit_update(R, P, C, states, actions, active, G, own_r, hp, credit):
         pred = 0.0
         psum = 0.0
         for i in range(M):
-            if active[i]:
-                pred += R[i, states[i], actions[i]]
-                psum += P[i, states[i], actions[i]]
+            if active[t, i]:
+                pred += R[i, states[t, i], actions[t, i]]
+                psum += P[i, states[t, i], actions[t, i]]
         delta = G - pred
         for i in range(M):
-            if active[i]:
-                s = states[i]
-                a = actions[i]
+            if active[t, i]:
+                s = states[t, i]
+                a = actions[t, i]
                 if credit == CREDIT_FIXED:
                     R[i, s, a] += beta * delta
                 else:
@@ -187,30 +214,40 @@ def credit_update(R, P, C, states, actions, active, G, own_r, hp, credit):
                     P[i, s, a] = (1.0 - b) * P[i, s, a] + qn
     elif credit == CREDIT_NOISE:
         for i in range(M):
-            if active[i]:
-                s = states[i]
-                a = actions[i]
+            if active[t, i]:
+                s = states[t, i]
+                a = actions[t, i]
                 R[i, s, a] += beta * (G - R[i, s, a])
     elif credit == CREDIT_ORACLE:
         for i in range(M):
-            if active[i]:
-                s = states[i]
-                a = actions[i]
-                R[i, s, a] += beta * (own_r[i] - R[i, s, a])
+            if active[t, i]:
+                s = states[t, i]
+                a = actions[t, i]
+                R[i, s, a] += beta * (own_r[t, i] - R[i, s, a])
     else:
-        _kalman_update(R, C, states, actions, active, G, sigma2, qn)
+        _kalman_update(R, C, states, actions, active, t, G, sigma2, qn)
 
 
 @njit(cache=True)
-def _kalman_update(R, C, states, actions, active, G, sigma2, qn):
+def credit_update(R, P, C, states, actions, active, G, own_r, hp, credit):
+    """Update the active modules' reward estimates from the global reward G (1-D arrays)."""
+    M = active.shape[0]
+    _row_credit(
+        R, P, C, states.reshape((1, M)), actions.reshape((1, M)), active.reshape((1, M)), 0,
+        G, own_r.reshape((1, M)), hp, credit,
+    )
+
+
+@njit(cache=True)
+def _kalman_update(R, C, states, actions, active, t, G, sigma2, qn):
     M, S, A = R.shape
     r = R.reshape(-1)
     n = r.shape[0]
     idx = np.empty(M, dtype=np.int64)
     m = 0
     for i in range(M):
-        if active[i]:
-            idx[m] = (i * S + states[i]) * A + actions[i]
+        if active[t, i]:
+            idx[m] = (i * S + states[t, i]) * A + actions[t, i]
             m += 1
     pred = 0.0
     for j in range(m):
@@ -238,32 +275,45 @@ def _kalman_update(R, C, states, actions, active, G, sigma2, qn):
         C[idx[j], idx[j]] += qn
 
 
+@njit(cache=True, inline="always")
+def _row_learn(
+    Q, R, P, C, pend_s, pend_a, states, actions, active, t, G, own_r, hp, gamma, credit,
+    last_step, terminal,
+):
+    alpha = hp[HP_ALPHA]
+    M = active.shape[1]
+    for i in range(M):
+        if active[t, i] and pend_s[i] >= 0:
+            ps = pend_s[i]
+            pa = pend_a[i]
+            target = R[i, ps, pa] + gamma[i] * Q[i, states[t, i], actions[t, i]]
+            Q[i, ps, pa] += alpha * (target - Q[i, ps, pa])
+            pend_s[i] = -1
+            pend_a[i] = -1
+    _row_credit(R, P, C, states, actions, active, t, G, own_r, hp, credit)
+    for i in range(M):
+        if active[t, i]:
+            s = states[t, i]
+            a = actions[t, i]
+            if gamma[i] == 0.0 or (last_step and terminal):
+                Q[i, s, a] += alpha * (R[i, s, a] - Q[i, s, a])
+            else:
+                pend_s[i] = s
+                pend_a[i] = a
+
+
 @njit(cache=True)
 def learn_step(
     Q, R, P, C, pend_s, pend_a, states, actions, active, G, own_r, hp, gamma, credit,
     last_step, terminal,
 ):
     """Learn from one step's outcome: pending SARSA, credit assignment, new pending."""
-    alpha = hp[HP_ALPHA]
     M = active.shape[0]
-    for i in range(M):
-        if active[i] and pend_s[i] >= 0:
-            ps = pend_s[i]
-            pa = pend_a[i]
-            target = R[i, ps, pa] + gamma[i] * Q[i, states[i], actions[i]]
-            Q[i, ps, pa] += alpha * (target - Q[i, ps, pa])
-            pend_s[i] = -1
-            pend_a[i] = -1
-    credit_update(R, P, C, states, actions, active, G, own_r, hp, credit)
-    for i in range(M):
-        if active[i]:
-            s = states[i]
-            a = actions[i]
-            if gamma[i] == 0.0 or (last_step and terminal):
-                Q[i, s, a] += alpha * (R[i, s, a] - Q[i, s, a])
-            else:
-                pend_s[i] = s
-                pend_a[i] = a
+    _row_learn(
+        Q, R, P, C, pend_s, pend_a, states.reshape((1, M)), actions.reshape((1, M)),
+        active.reshape((1, M)), 0, G, own_r.reshape((1, M)), hp, gamma, credit, last_step,
+        terminal,
+    )
 
 
 @njit(cache=True)
@@ -336,14 +386,12 @@ def replay_loglik(
         if t > 0 and reset_each and episode[t] != episode[t - 1]:
             init_state(Q, R, P, C, pend_s, pend_a, hp, credit)
         last = t == T - 1 or episode[t + 1] != episode[t]
-        lp = action_logprob(
-            Q, states[t], actions[t], active[t], n_actions, hp[HP_TAU], shared, work
-        )
+        lp = _row_logprob(Q, states, actions, active, t, n_actions, hp[HP_TAU], shared, work)
         logp_out[t] = lp
         total += lp
-        learn_step(
-            Q, R, P, C, pend_s, pend_a, states[t], actions[t], active[t], reward[t], own_r[t],
-            hp, gamma, credit, last, terminal,
+        _row_learn(
+            Q, R, P, C, pend_s, pend_a, states, actions, active, t, reward[t], own_r, hp,
+            gamma, credit, last, terminal,
         )
     return total
 
