@@ -57,7 +57,9 @@ def steps_per_second(task_name, n_episodes, agent_factory=None, fast=False):
         steps = int(np.sum(out.steps))
         return steps / (time.perf_counter() - t0)
     if agent_factory is not None:
-        import modfit.simulate as sim
+        import importlib
+
+        sim = importlib.import_module("modfit.simulate")
 
         original = sim.ModularAgent
         sim.ModularAgent = lambda c, mods, shared: agent_factory(c, mods, shared)

@@ -129,6 +129,12 @@ def fit(
     for name in list(free) + list(fixed) + list(priors or {}):
         spec.index(name)
     datasets, keys, failed = prepare_datasets(m, log, subjects, by_condition)
+    for key in [k for k, d in datasets.items() if spec.n_obs(d) <= max(1, len(free))]:
+        n = spec.n_obs(datasets.pop(key))
+        failed[key] = (
+            f"{n} observation(s) for {len(free)} free parameter(s): too few to fit "
+            f"(need more than {max(1, len(free))})"
+        )
     if not datasets:
         raise UserError(
             f"no subject of {log.path} can be fitted with {m.name!r}: "

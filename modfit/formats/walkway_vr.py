@@ -361,6 +361,7 @@ def walkway_vr_frame(
         steps[f"state_{m}"] = steps[f"state_{m}"].astype("Int64")
     sl = steps["info_step_len"].to_numpy()
     settings = {
+        "rewards_observed": False,
         "candidate_turns_deg": CANDIDATE_TURNS_DEG.tolist(),
         "action": "index of the nearest candidate turn to (movement direction t->t+1) minus "
         "(movement direction t-1->t; the heading at a trial's first step)",

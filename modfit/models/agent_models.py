@@ -146,6 +146,11 @@ class AgentModel:
     def check_log(self, log) -> None:
         """Refuse a log this model cannot score, saying what is missing."""
         meta = log.meta
+        if meta.settings.get("rewards_observed", True) is False:
+            raise ModelSpecError(
+                f"model {self.name!r} learns from rewards, but {log.path} records none "
+                f"({meta.task} log); fit an expert model instead"
+            )
         if self.tasks is not None and meta.task not in self.tasks:
             raise ModelSpecError(
                 f"model {self.name!r} is for {', '.join(self.tasks)} logs; "
