@@ -22,6 +22,7 @@ if str(REPO) not in sys.path:  # paper/ is not an installed package: run from th
     sys.path.insert(0, str(REPO))
 
 from paper import build as pb  # noqa: E402
+
 WALKWAY_DATA = REPO.parent / "shared" / "data" / "walkway-vr"
 
 
@@ -81,7 +82,7 @@ def test_missing_output_file_is_named(quick_build, tmp_path):
     src = tmp_path / "src"
     shutil.copytree(out / "outputs", src, ignore=shutil.ignore_patterns("runs", "subjects"))
     (src / "fig9_10" / "findings.json").unlink()
-    with pytest.raises(pb.BuildError, match=r"missing output file.*fig9_10.findings\.json"):
+    with pytest.raises(pb.BuildError, match=r"(?s)missing output file.*fig9_10.findings\.json"):
         pb.build(tmp_path / "b", quick=True, from_outputs=src, pdf=False, log=lambda m: None)
     # a missing image is named too
     shutil.copy2(out / "outputs" / "fig9_10" / "findings.json", src / "fig9_10" / "findings.json")
@@ -120,7 +121,8 @@ def test_template_expressions(tmp_path):
                                         encoding="utf-8")
     tpl = pb.Template(pb.Values(d))
     got = tpl.fill("{{ fig3_4.a.beta0.1 :.2f}} {{ ( fig3_4.a.beta0.1 - 1 ) * 100 :.0f}} "
-                   "{{ len( fig3_4.l ) }} {{ fig3_4.l.1 }} [[ fig3_4.a.ok ? Y{{ fig3_4.a.n }} :: N ]] "
+                   "{{ len( fig3_4.l ) }} {{ fig3_4.l.1 }} "
+                   "[[ fig3_4.a.ok ? Y{{ fig3_4.a.n }} :: N ]] "
                    "{{ fig3_4/t.csv[condition=variance].x }} {{ fig3_4.a.none :.2f ?? NA }} "
                    "{{ recovery.a.n / 4 :.0%}}<!-- dropped -->")
     assert got == "2.50 150 2 4 Y3 8 NA 75%"
