@@ -37,6 +37,7 @@ from modfit.models.priors import Prior, parse_prior
 
 __all__ = [
     "DEFAULT_DISTRIBUTIONS",
+    "TASK_BETA",
     "TASK_TAU",
     "TASK_DEFAULT_FREE",
     "ParameterSpace",
@@ -53,6 +54,14 @@ TASK_TAU = {
     "foraging": "lognormal(-1.6, 0.4)",  # median 0.2
     "walkway": "lognormal(-0.7, 0.4)",  # median 0.5
     "gridworld": "lognormal(-0.7, 0.4)",
+}
+
+#: Task -> generating distribution of ``beta`` where the task needs its own:
+#: with 4 co-active foraging modules the credit-assignment step diverges for
+#: beta >= 2/4 (the chapter's beta = 0.5 does not converge), and a diverging
+#: learner's likelihood is a needle no optimiser finds.
+TASK_BETA = {
+    "foraging": "uniform(0.02, 0.3)",
 }
 
 _LEARNER = {"alpha": "beta(2, 3)", "beta": "uniform(0.05, 0.9)", "tau": "lognormal(-1.6, 0.5)"}
@@ -103,6 +112,8 @@ def default_distribution(model: str, task: str, name: str, prior: str | None) ->
     """
     if name == "tau" and task in TASK_TAU:
         return TASK_TAU[task]
+    if name == "beta" and task in TASK_BETA and model in ("modular", "modular-noise"):
+        return TASK_BETA[task]
     table = DEFAULT_DISTRIBUTIONS.get(model, {})
     if name in table:
         return table[name]
