@@ -750,7 +750,7 @@ def render(res: dict, command: str) -> str:
             yes = [c for c in conds + ["all"] if beats[k].get(c, {}).get(col)]
             no = [c for c in conds + ["all"] if c in beats[k] and not beats[k][c].get(col)]
             L.append(f"- `{k}`, {col}: better in {', '.join(yes) or 'no condition'}; "
-                     f"not in {', '.join(no) or 'none'}.")
+                     f"not better in {', '.join(no) or 'no condition'}.")
     L.append("")
     ins = res["in_sample"]["by_condition"]
     rows = []
