@@ -8,13 +8,12 @@ Run::
 Steps (every number lands in ``OUT/walkway_human.json``; tables as CSV,
 figures as PNG):
 
-0. Read the trials with :func:`modfit.formats.walkway_vr.read_walkway_vr` and
-   fix the walking direction of the path: the files list the waypoints in one
-   order, but in every other trial the walker goes the other way (starts at
-   the elevator end); there the reader's look-ahead point lies behind the
-   walker. This script detects the direction per trial (start nearer the last
-   waypoint) and recomputes ``info_angle_path`` / ``state_path`` with the
-   waypoints reversed (``info_d_path`` does not depend on the direction).
+0. Read the trials with :func:`modfit.formats.walkway_vr.read_walkway_vr`. The
+   files list the waypoints in one order, but in every other trial the walker
+   goes the other way (starts at the elevator end); the reader orients the
+   path the way each trial is walked (``info_path_reversed``). For comparison
+   this script also computes the path angle with the files' own order, under
+   which the look-ahead point would lie behind the walker in those trials.
 1. Per subject and condition, the expert modular fit (``walkway-expert``:
    weights, discounts, kappa; SEs from the Laplace approximation), the
    normalised weights ``w_m / sum w`` (SEs by sampling the Laplace posterior),
@@ -84,57 +83,49 @@ def trial_scene(data_dir: Path, subject: str, trial: int) -> dict:
 
 
 def load_walkway(data_dir: Path, subjects=None):
-    """The VR log with the path look-ahead pointing the way each trial is walked.
+    """The VR log (path oriented the way each trial is walked) and the file-order angle.
+
+    The reader orients the path per trial (``info_path_reversed``). For the
+    comparison of the analysis, the angle the path would have with the files'
+    own waypoint order is recomputed into ``info_angle_path_file_order``.
 
     Returns
     -------
     log : BehaviourLog
-        ``info_angle_path`` and ``state_path`` recomputed for reversed trials;
-        the reader's values kept in ``info_angle_path_reader``.
+        As read, plus ``info_angle_path_file_order``.
     directions : DataFrame
         One row per trial: ``subject, trial, condition, reversed`` and the share
         of moving steps whose look-ahead point is in front (|angle| < 90 deg),
-        with the reader's and the corrected angle.
+        with the file-order and the oriented angle.
     """
     from modfit.formats import BehaviourLog
     from modfit.formats.walkway_vr import read_walkway_vr
-    from modfit.tasks.walkway_geometry import (
-        PATH_ANGLE_HALF_DEG,
-        nearest_path_kernel,
-        state_index_scalar,
-    )
+    from modfit.tasks.walkway_geometry import nearest_path_kernel
 
     log = read_walkway_vr(data_dir, subjects=subjects)
     f = log.steps.copy()
     s = log.meta.settings
     half, look = float(s["path_width"]) / 2, float(s["path_lookahead"])
-    f["info_angle_path_reader"] = f["info_angle_path"]
-    ang = f["info_angle_path"].to_numpy(float).copy()
-    state = f["state_path"].to_numpy(object).copy()
+    oriented = f["info_angle_path"].to_numpy(float)
+    file_order = oriented.copy()
     rows = []
     for (subj, trial), idx in f.groupby(["subject", "info_trial"], sort=False).groups.items():
-        scene = trial_scene(data_dir, str(subj), int(trial))
-        W = scene["waypoints"]
         e = f.loc[idx]
-        p0 = e[["info_x", "info_z"]].iloc[0].to_numpy(float)
-        rev = bool(np.hypot(*(p0 - W[-1])) < np.hypot(*(p0 - W[0])))
+        rev = bool(e["info_path_reversed"].iloc[0])
         if rev:
-            Wr = np.ascontiguousarray(W[::-1])
+            W = np.ascontiguousarray(trial_scene(data_dir, str(subj), int(trial))["waypoints"])
             for i, x, z, r in zip(idx, e["info_x"], e["info_z"], e["info_ref_dir"], strict=True):
-                res = nearest_path_kernel(float(x), float(z), float(r), Wr, half, look)
-                ang[i] = res[3]
-                state[i] = state_index_scalar(res[2], res[3], PATH_ANGLE_HALF_DEG)
+                file_order[i] = nearest_path_kernel(float(x), float(z), float(r), W, half, look)[3]
         mov = (e["info_step_len"] >= cv.MOVING_MIN_M).to_numpy()
+        pos = np.asarray(idx)
         rows.append({
             "subject": str(subj), "trial": int(trial), "condition": str(e["condition"].iloc[0]),
             "reversed": rev,
-            "ahead_reader": float((np.abs(e["info_angle_path"].to_numpy()[mov]) < 90).mean()),
-            "ahead_fixed": float((np.abs(ang[np.asarray(idx)][mov]) < 90).mean()),
+            "ahead_file_order": float((np.abs(file_order[pos][mov]) < 90).mean()),
+            "ahead_fixed": float((np.abs(oriented[pos][mov]) < 90).mean()),
         })
-    f["info_angle_path"] = ang
-    f["state_path"] = pd.array(state, dtype="Int64")
-    fixed = BehaviourLog(f, log.meta, path=log.path, validate=False)
-    return fixed, pd.DataFrame(rows)
+    f["info_angle_path_file_order"] = file_order
+    return BehaviourLog(f, log.meta, path=log.path, validate=False), pd.DataFrame(rows)
 
 
 def condition_datasets(log, subjects=None) -> dict:
@@ -502,12 +493,12 @@ def run(data_dir: Path, out_dir: Path, *, quick: bool = False, jobs: int = 1, se
         comps_vm.to_csv(out_dir / "heldout_vs_keep_going_vm.csv", index=False)
     timings["heldout_s"] = time.perf_counter() - t
 
-    # the reader's path angle as is (the model with persistence only)
+    # the path angle with the files' waypoint order (the models with persistence)
     reader = None
     if compare_reader:
         t = time.perf_counter()
         raw = log.steps.copy()
-        raw["info_angle_path"] = raw["info_angle_path_reader"]
+        raw["info_angle_path"] = raw["info_angle_path_file_order"]
         from modfit.formats import BehaviourLog
 
         raw_log = BehaviourLog(raw, meta, path=log.path, validate=False)
@@ -515,7 +506,7 @@ def run(data_dir: Path, out_dir: Path, *, quick: bool = False, jobs: int = 1, se
         raw_steps = cv.leave_one_trial_out(condition_datasets(raw_log), meta, chosen,
                                            starts=starts_cv, seed=seed, max_folds=max_folds)
         reader = cv.summarise(raw_steps)
-        reader.to_csv(out_dir / "heldout_summary_reader_path_angle.csv", index=False)
+        reader.to_csv(out_dir / "heldout_summary_file_order_path_angle.csv", index=False)
         timings["reader_compare_s"] = time.perf_counter() - t
 
     # in-sample (fitted trials) errors, as the original study reports them
@@ -592,7 +583,7 @@ def run(data_dir: Path, out_dir: Path, *, quick: bool = False, jobs: int = 1, se
         "path_direction": {
             "n_trials": int(len(directions)),
             "n_reversed": int(directions["reversed"].sum()),
-            "ahead_share_reader": float(directions["ahead_reader"].mean()),
+            "ahead_share_file_order": float(directions["ahead_file_order"].mean()),
             "ahead_share_fixed": float(directions["ahead_fixed"].mean()),
             "note": "share of moving steps with the path look-ahead point in front of the "
                     "walker (|angle| < 90 deg), mean over trials",
@@ -610,7 +601,9 @@ def run(data_dir: Path, out_dir: Path, *, quick: bool = False, jobs: int = 1, se
             "beats_keep_going": beats,
         },
         "in_sample": {"by_condition": by_cond(in_sample)},
-        "reader_path_angle_heldout": None if reader is None else {"by_condition": by_cond(reader)},
+        "file_order_path_angle_heldout": (
+            None if reader is None else {"by_condition": by_cond(reader)}
+        ),
         "timings_s": timings,
     }
     result["run_time_s"] = time.perf_counter() - t0
@@ -661,13 +654,13 @@ def render(res: dict, command: str) -> str:
     L.append(
         "Read with `read_walkway_vr` (`docs/walkway.md`). The files list the waypoints in one "
         "order, but the walker goes the other way in every other trial (starting at the elevator "
-        f"end): {pdir['n_reversed']} of {pdir['n_trials']} trials. The reader's path look-ahead "
-        "point (0.5 m further along the waypoint order) then lies behind the walker: over moving "
-        f"steps it is in front (|angle| < 90 deg) on {100 * pdir['ahead_share_reader']:.0f} % "
-        "(mean over trials). The analysis detects the direction of each trial (start nearer the "
-        "last waypoint) and recomputes `info_angle_path` and `state_path` with the waypoints "
-        f"reversed: then {100 * pdir['ahead_share_fixed']:.0f} %. Every number below uses the "
-        "corrected path angle unless it says otherwise; the fix belongs in the reader.\n"
+        f"end): {pdir['n_reversed']} of {pdir['n_trials']} trials. With the files' order the "
+        "path look-ahead point (0.5 m further along the waypoints) would lie behind the walker: "
+        f"over moving steps it would be in front (|angle| < 90 deg) on "
+        f"{100 * pdir['ahead_share_file_order']:.0f} % (mean over trials). The reader orients "
+        "the path the way each trial is walked (start nearer the last waypoint: reversed; "
+        f"`info_path_reversed`): then {100 * pdir['ahead_share_fixed']:.0f} %. Every number "
+        "below uses the oriented path angle unless it says otherwise.\n"
     )
     L.append("## Methods\n")
     L.append(
@@ -765,7 +758,7 @@ def render(res: dict, command: str) -> str:
              "both on the fitted trials.\n")
     L.append(_table(["condition", "model", "err argmax", "err circ. mean", "loglik/step"], rows)
              + "\n")
-    rd = res.get("reader_path_angle_heldout")
+    rd = res.get("file_order_path_angle_heldout")
     if rd:
         rows = []
         for c in conds + ["all"]:
@@ -775,8 +768,8 @@ def render(res: dict, command: str) -> str:
                     rows.append((c, k, _f(r["err_argmax"], 1), _f(r2["err_argmax"], 1),
                                  _f(r["loglik_per_step"], 3), _f(r2["loglik_per_step"], 3)))
         L.append("### The path-direction correction, held out\n")
-        L.append(_table(["condition", "model", "err argmax, reader's angle", "err argmax, fixed",
-                         "loglik/step, reader's", "loglik/step, fixed"], rows) + "\n")
+        L.append(_table(["condition", "model", "err argmax, file-order angle", "err argmax, fixed",
+                         "loglik/step, file order", "loglik/step, fixed"], rows) + "\n")
 
     # weights
     L.append("## Normalised weights per condition (mean ± SD over subjects)\n")
@@ -885,7 +878,7 @@ def main(argv=None) -> int:
     ap.add_argument("--doc", type=Path, default=None,
                     help="also write the results page (e.g. docs/walkway-human.md)")
     ap.add_argument("--no-reader-compare", action="store_true",
-                    help="skip the held-out run with the reader's path angle")
+                    help="skip the held-out run with the path angle of the files' waypoint order")
     ap.add_argument("--doc-only", action="store_true",
                     help="only write --doc from an existing OUT/walkway_human.json")
     a = ap.parse_args(argv)

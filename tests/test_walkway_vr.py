@@ -17,7 +17,7 @@ from modfit.formats.walkway_vr import (
     walkway_vr_frame,
 )
 
-DATA = Path("/work/shared/data/walkway-vr")
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "walkway-vr"
 needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"VR data folder {DATA} is absent")
 ACTIVE = {"1": "path", "2": "path|obstacle", "3": "path|target", "4": "path|obstacle|target"}
 NAMES = {"1": "none", "2": "obst", "3": "targ", "4": "both"}
@@ -129,3 +129,14 @@ def test_errors(tmp_path):
     good.write_text(lines[0] + "\n" + "1#0,0.2,0#1,1;#2,x;#0,0;1,0;#1,0\n")
     with pytest.raises(LogFormatError, match="field 'obstacles'"):
         read_walkway_vr(good)
+
+
+@pytest.mark.skipif(not DATA.exists(), reason="walkway VR data not found")
+def test_path_is_oriented_the_way_each_trial_is_walked():
+    log = read_walkway_vr(DATA)
+    f = log.steps
+    per_trial = f.groupby(["subject", "info_trial"])["info_path_reversed"].first()
+    assert per_trial.sum() == 40  # every other trial starts at the elevator end
+    moving = f["info_step_len"] >= 0.05
+    ahead = (np.abs(f.loc[moving, "info_angle_path"]) < 90).mean()
+    assert ahead > 0.9  # the look-ahead point lies ahead of the walker

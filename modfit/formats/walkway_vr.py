@@ -224,8 +224,19 @@ def _trial_rows(
         )
     }
     half = path_width / 2.0
+    # The files list the waypoints in one order, but every other trial is walked
+    # the other way (from the elevator): orient the path the way this trial is
+    # walked, so that the look-ahead point lies ahead of the walker.
+    first_wp = samples[0][7]
+    x0, z0 = samples[0][2], samples[0][3]
+    reversed_path = bool(
+        np.hypot(x0 - first_wp[-1, 0], z0 - first_wp[-1, 1])
+        < np.hypot(x0 - first_wp[0, 0], z0 - first_wp[0, 1])
+    )
     for t in range(n):
         _, _, x, z, _, targets, obstacles, waypoints = samples[t]
+        if reversed_path:
+            waypoints = np.ascontiguousarray(waypoints[::-1])
         r = ref[t]
         k, d, a = nearest_object_kernel(
             x, z, r, targets, np.ones(len(targets), np.bool_), TARGET_RADIUS
@@ -275,6 +286,7 @@ def _trial_rows(
     raw["info_n_targets"] = np.array(cols["n_targets"])
     raw["info_n_obstacles"] = np.array(cols["n_obstacles"])
     raw["info_trial"] = np.full(n, trial)
+    raw["info_path_reversed"] = np.full(n, reversed_path)
     raw["info_line"] = np.array([s[0] for s in samples[:-1]])
     out.update(raw)
     return out, int(still.sum())
