@@ -155,3 +155,61 @@ def test_certify_refuses_the_latent_model():
 
     with pytest.raises(UserError, match="--certify"):
         certify_result(None, None, get_model("walkway-expert-latent"))
+
+
+def test_value_iteration_kernel_matches_reference_and_bellman():
+    from modfit.models.expert_mdp import module_mdp
+
+    nxt, reach, term = module_mdp((-22.5, 0.0, 22.5), 0.2, 0.2, False)
+    fast = kernels.unit_values(nxt, reach, term, 0.8, 1e-12, 5000)
+    slow = ref.unit_values(nxt, reach, term, 0.8, tol=1e-12)
+    np.testing.assert_allclose(fast, slow, atol=1e-9)
+    V = fast.max(axis=1)
+    np.testing.assert_allclose(fast, reach + 0.8 * np.where(term, 0.0, V[nxt]), atol=1e-9)
+
+
+def test_module_mdp_by_hand():
+    from modfit.models.expert_mdp import module_mdp
+    from modfit.tasks import walkway_geometry as wg
+
+    nxt, reach, term = module_mdp((-90.0, 0.0, 90.0), 0.2, 0.2, False)
+    ahead = wg.N_ANGLE_BINS // 2
+    far = 10 * wg.N_ANGLE_BINS + ahead  # object straight ahead, distance bin 10
+    # walking straight at it brings it nearer (a lower distance bin), straight ahead still
+    assert nxt[far, 1] // wg.N_ANGLE_BINS < 10 and nxt[far, 1] % wg.N_ANGLE_BINS == ahead
+    # stepping sideways leaves it behind to the side: the angle bin leaves the centre
+    assert nxt[far, 0] % wg.N_ANGLE_BINS != ahead
+    # the absent state goes nowhere and pays nothing
+    assert (nxt[wg.ABSENT_STATE] == wg.ABSENT_STATE).all() and reach[wg.ABSENT_STATE].sum() == 0
+    # an object at the edge bin is reached by walking on, which ends the module's task
+    near = (wg.EDGE_BIN) * wg.N_ANGLE_BINS + ahead
+    assert reach[near, 1] == 1.0 and term[near, 1]
+
+
+def test_tabular_logp_matches_reference():
+    rng = np.random.default_rng(5)
+    T, M, S, A = 50, 3, 442, 4
+    Qunit = rng.normal(size=(M, S, A))
+    states = rng.integers(S, size=(T, M))
+    active = rng.random((T, M)) < 0.7
+    actions = rng.integers(A, size=T)
+    turns = np.array([-45.0, 0.0, 45.0, 90.0])
+    w, sign = np.array([1.0, 2.0, 0.5]), np.array([1.0, -1.0, 1.0])
+    out = np.empty(T)
+    kernels.expert_table_logp(w, sign, 0.7, Qunit, states, active, np.cos(np.radians(turns)),
+                              actions, out)
+    np.testing.assert_allclose(
+        out, ref.table_step_logp(w, sign, 0.7, Qunit, states, active, turns, actions), atol=1e-9
+    )
+
+
+@pytest.mark.skipif(not VR.exists(), reason=f"walkway VR data not found at {VR}")
+def test_value_iteration_variant_fits_real_trials():
+    from modfit.fit import fit
+    from modfit.formats.walkway_vr import read_walkway_vr
+
+    log = read_walkway_vr(VR / "subj33")
+    result = fit(log, "walkway-expert-vi", starts=2, progress=False)
+    table = result.subjects_
+    assert len(table) == 4 and table["converged"].all()
+    assert (table["loglik"] / table["n_obs"] > -np.log(16)).all()

@@ -82,3 +82,58 @@ def latent_loglik(L: np.ndarray, log_prior: np.ndarray) -> tuple[float, np.ndarr
     top = joint.max(axis=1, keepdims=True)
     norm = top[:, 0] + np.log(np.exp(joint - top).sum(axis=1))
     return float(norm.sum()), np.exp(joint - norm[:, None])
+
+
+@njit(cache=True)
+def unit_values(next_state, reach, terminal, gamma, tol, max_iter):
+    """``Qunit[S, A]`` of one module's discretised MDP by value iteration.
+
+    ``reach[s, a]`` is the unit reward of the transition, ``next_state[s, a]``
+    its (deterministic) next state, ``terminal[s, a]`` whether it ends the
+    module's task (an object picked up or hit).
+    """
+    S, A = next_state.shape
+    Q = np.zeros((S, A))
+    V = np.zeros(S)
+    for _ in range(max_iter):
+        delta = 0.0
+        for s in range(S):
+            for a in range(A):
+                q = reach[s, a]
+                if not terminal[s, a]:
+                    q += gamma * V[next_state[s, a]]
+                d = abs(q - Q[s, a])
+                if d > delta:
+                    delta = d
+                Q[s, a] = q
+        for s in range(S):
+            best = Q[s, 0]
+            for a in range(1, A):
+                if Q[s, a] > best:
+                    best = Q[s, a]
+            V[s] = best
+        if delta < tol:
+            break
+    return Q
+
+
+@njit(cache=True)
+def expert_table_logp(w, sign, kappa, Qunit, states, active, costurn, actions, logp_out):
+    """Per-step log-probability with tabular module values ``Qunit[M, S, A]``."""
+    T, M = states.shape
+    A = Qunit.shape[2]
+    u = np.empty(A)
+    total = 0.0
+    for t in range(T):
+        for a in range(A):
+            u[a] = kappa * costurn[a]
+        for m in range(M):
+            if active[t, m]:
+                c = w[m] * sign[m]
+                s = states[t, m]
+                for a in range(A):
+                    u[a] += c * Qunit[m, s, a]
+        lp = u[actions[t]] - _logsumexp(u)
+        logp_out[t] = lp
+        total += lp
+    return total

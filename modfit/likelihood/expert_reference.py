@@ -33,3 +33,24 @@ def latent_episode_loglik(w, gamma, sign, kappa, D, sets, turns_deg, actions, ep
         lp = step_logp(w, gamma, sign, kappa, D, act, turns_deg, actions, nu)
         np.add.at(L[:, z], episode, lp)
     return L
+
+
+def unit_values(next_state, reach, terminal, gamma, tol=1e-10, max_iter=10000):
+    """Value iteration, vectorised: ``Q = reach + gamma * (1 - terminal) * V[next]``."""
+    Q = np.zeros(next_state.shape)
+    for _ in range(max_iter):
+        V = Q.max(axis=1)
+        new = reach + gamma * np.where(terminal, 0.0, V[next_state])
+        done = np.abs(new - Q).max() < tol
+        Q = new
+        if done:
+            break
+    return Q
+
+
+def table_step_logp(w, sign, kappa, Qunit, states, active, turns_deg, actions) -> np.ndarray:
+    M = states.shape[1]
+    U = kappa * np.cos(np.radians(turns_deg))[None, :] + sum(
+        (w[m] * sign[m] * active[:, m])[:, None] * Qunit[m][states[:, m]] for m in range(M)
+    )
+    return U[np.arange(len(actions)), actions] - logsumexp(U, axis=1)

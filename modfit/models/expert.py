@@ -98,6 +98,11 @@ class ExpertData:
     instructed: np.ndarray  # [T, M] bool: the log's active sets
     subject: str = ""
     frame: pd.DataFrame | None = field(default=None, repr=False)
+    # value-iteration variant: each module's state bin and its MDP ([M, S, A])
+    tab_states: np.ndarray | None = field(default=None, repr=False)
+    mdp_next: np.ndarray | None = field(default=None, repr=False)
+    mdp_reach: np.ndarray | None = field(default=None, repr=False)
+    mdp_terminal: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def n_obs(self) -> int:
@@ -165,6 +170,7 @@ class ExpertModel:
     latent: bool = False
     modules: str = "all"
     turn_cost: str = "cos"
+    values: str = "closed-form"
     kind: str = "expert"
     tasks: tuple[str, ...] = ("walkway", "walkway-vr")
 
@@ -253,7 +259,7 @@ class ExpertModel:
         active = present if self.modules == "all" else instructed & present
         ep = frame["episode"].to_numpy()
         _, episode = np.unique(ep, return_inverse=True)
-        return ExpertData(
+        data = ExpertData(
             D=np.ascontiguousarray(D),
             active=active,
             actions=frame["action"].to_numpy(np.int64),
@@ -264,6 +270,9 @@ class ExpertModel:
             subject=str(subject),
             frame=frame,
         )
+        if self.values == "value-iteration":
+            _add_module_mdps(data, frame, geo)
+        return data
 
     def spec(self, meta=None) -> ModelSpec:
         if meta is None:
@@ -280,9 +289,27 @@ class ExpertModel:
             nu = theta[2 * M + 1] if vonmises else None
             return theta[:M], np.log(theta[M : 2 * M]), theta[2 * M], nu
 
+        tabular = self.values == "value-iteration"
+        if tabular and latent:
+            raise ModelSpecError("value-iteration module values support given active sets only")
+
         def loglik(theta, data: ExpertData) -> float:
             w, lg, kappa, nu = unpack(theta)
             costurn = self.turn_utility(data.turns, nu)
+            if tabular:
+                Qunit = tabular_unit_values(data, np.exp(lg))
+                logp = np.empty(data.n_obs)
+                return kernels.expert_table_logp(
+                    w,
+                    sign,
+                    kappa,
+                    Qunit,
+                    data.tab_states,
+                    data.active,
+                    costurn,
+                    data.actions,
+                    logp,
+                )
             if not latent:
                 logp = np.empty(data.n_obs)
                 return kernels.expert_step_logp(
@@ -325,6 +352,12 @@ class ExpertModel:
         sign = np.array([module_sign(m) for m in data.modules])
         costurn = self.turn_utility(data.turns, params.get("nu"))
         active = data.active
+        if self.values == "value-iteration":
+            Qunit = tabular_unit_values(data, g)
+            U = np.broadcast_to(kappa * costurn, (data.n_obs, len(costurn))).copy()
+            for m in range(len(data.modules)):
+                U += (w[m] * sign[m] * active[:, m])[:, None] * Qunit[m][data.tab_states[:, m]]
+            return softmax(U, axis=1)
         if self.latent:
             post = latent_posteriors(self, params, data)
             sets = self.candidate_sets(data.modules)
@@ -343,6 +376,49 @@ class ExpertModel:
         w = np.array([float(params[f"w_{m}"]) for m in modules])
         g = np.array([float(params[f"gamma_{m}"]) for m in modules])
         return w, g, float(params.get("kappa", 0.0))
+
+
+def _add_module_mdps(data: ExpertData, frame: pd.DataFrame, geo: dict) -> None:
+    """State bins of every module and each module's discretised MDP (value iteration)."""
+    from modfit.models.expert_mdp import module_mdp
+    from modfit.tasks import walkway_geometry as wg
+
+    M = len(data.modules)
+    T = data.n_obs
+    states = np.empty((T, M), dtype=np.int64)
+    nxt, reach, term = [], [], []
+    for j, m in enumerate(data.modules):
+        path = m == "path"
+        half = wg.PATH_ANGLE_HALF_DEG if path else wg.FOV_HALF_DEG
+        states[:, j] = wg.state_index(
+            frame[f"info_d_{m}"].to_numpy(float), frame[f"info_angle_{m}"].to_numpy(float), half
+        )
+        radius = geo["half_width"] if path else geo["radii"].get(m, 0.0)
+        n, r, t = module_mdp(tuple(float(x) for x in geo["turns"]), geo["step_len"], radius, path)
+        nxt.append(n)
+        reach.append(r)
+        term.append(t)
+    data.tab_states = states
+    data.mdp_next = np.stack(nxt)
+    data.mdp_reach = np.stack(reach)
+    data.mdp_terminal = np.stack(term)
+
+
+def tabular_unit_values(data: ExpertData, gamma: np.ndarray) -> np.ndarray:
+    """``Qunit[M, S, A]`` of each module's MDP at its discount (value iteration)."""
+    return np.stack(
+        [
+            kernels.unit_values(
+                data.mdp_next[m],
+                data.mdp_reach[m],
+                data.mdp_terminal[m],
+                float(gamma[m]),
+                1e-10,
+                2000,
+            )
+            for m in range(len(data.modules))
+        ]
+    )
 
 
 def _utilities(w, g, sign, kappa, D, active, costurn) -> np.ndarray:
@@ -392,9 +468,14 @@ EXPERT_MODELS = {
         ),
         ExpertModel(
             "walkway-expert-vm",
-            "expert modular walker with a von Mises turning cost (height kappa, "
-            "concentration nu)",
+            "expert modular walker with a von Mises turning cost (height kappa, concentration nu)",
             turn_cost="vonmises",
+        ),
+        ExpertModel(
+            "walkway-expert-vi",
+            "expert modular walker, module values by value iteration on each module's "
+            "discretised (distance, angle) MDP, plus heading persistence",
+            values="value-iteration",
         ),
         ExpertModel(
             "walkway-expert-latent",
