@@ -202,8 +202,6 @@ def _part(log, key):
 
 def _fit_in_processes(model_name, log, datasets, free, fixed, priors, method, starts, seed,
                       workers, progress):
-    from concurrent.futures import ProcessPoolExecutor
-
     import numpy as np
     from tqdm.auto import tqdm
 
@@ -214,7 +212,9 @@ def _fit_in_processes(model_name, log, datasets, free, fixed, priors, method, st
     n_chunks = min(len(keys), workers * 4)
     chunks = [list(c) for c in np.array_split(np.arange(len(keys)), n_chunks) if len(c)]
     fits, settings = [], None
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    from modfit.parallel import process_pool
+
+    with process_pool(workers) as pool:
         futures = [
             pool.submit(
                 _fit_chunk, model_name, log, [keys[i] for i in c], [seeds[i] for i in c],

@@ -146,10 +146,11 @@ class ProcessExecutor(Executor):
     def _get_pool(self):
         if self._pool is None:
             import multiprocessing
-            from concurrent.futures import ProcessPoolExecutor
+
+            from modfit.parallel import process_pool
 
             ctx = multiprocessing.get_context(self.mp_context) if self.mp_context else None
-            self._pool = ProcessPoolExecutor(max_workers=self.n_workers, mp_context=ctx)
+            self._pool = process_pool(self.n_workers, ctx)
         return self._pool
 
     def map(self, fn, items):
