@@ -78,6 +78,13 @@ class AgentData:
     def episode_index(self) -> np.ndarray:
         return self.replay.episode
 
+    def logp_buffer(self) -> np.ndarray:
+        """Scratch for the per-step log-probabilities (reused between evaluations)."""
+        buf = self.__dict__.get("_logp")
+        if buf is None:
+            buf = self.__dict__["_logp"] = np.empty(self.replay.n_steps)
+        return buf
+
 
 @dataclass(frozen=True)
 class AgentModel:
@@ -200,23 +207,25 @@ class AgentModel:
         terminal = base_cfg.terminal_code == 1
         reset_each = base_cfg.reset_each_episode
 
+        theta_cols = np.flatnonzero(hp_cols >= 0)
+        hp_targets = hp_cols[theta_cols]
+
         def pack(theta: np.ndarray, M: int) -> tuple[np.ndarray, np.ndarray]:
             theta = np.atleast_2d(theta)
             HP = np.repeat(base_hp[None, :], theta.shape[0], axis=0)
-            for j, col in enumerate(hp_cols):
-                if col >= 0:
-                    HP[:, col] = theta[:, j]
+            HP[:, hp_targets] = theta[:, theta_cols]
             GAM = np.repeat(theta[:, gamma_col : gamma_col + 1], M, axis=1)
             return HP, GAM
 
         def loglik(theta: np.ndarray, data: AgentData) -> float:
             d = data.replay
-            HP, GAM = pack(theta, d.n_modules)
-            logp = np.empty(d.n_steps)
+            hp = base_hp.copy()
+            hp[hp_targets] = theta[theta_cols]
+            gamma = np.full(d.n_modules, theta[gamma_col])
             return kernels.replay_loglik(
-                HP[0], GAM[0], credit, terminal, reset_each, data.shared, data.n_actions,
+                hp, gamma, credit, terminal, reset_each, data.shared, data.n_actions,
                 data.S, data.A, data.kalman_n, d.episode, d.active, d.states, d.actions,
-                d.reward, d.module_rewards, logp,
+                d.reward, d.module_rewards, data.logp_buffer(),
             )
 
         def loglik_batch(thetas: np.ndarray, data: AgentData) -> np.ndarray:
