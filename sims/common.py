@@ -28,7 +28,7 @@ import hashlib
 import json
 import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from pathlib import Path
 from typing import Any
 
@@ -170,7 +170,9 @@ def run_jobs(
                 results[name] = res
                 bar.update(1)
         else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
+            from modfit.parallel import process_pool
+
+            with process_pool(workers) as pool:
                 futures = {pool.submit(fn, **kw): (name, fp, path) for name, kw, fp, path in todo}
                 for fut in as_completed(futures):
                     name, fp, path = futures[fut]
@@ -181,6 +183,38 @@ def run_jobs(
     finally:
         bar.close()
     return {name: results[name] for name, _ in jobs}
+
+
+def run_conditions(
+    study: str,
+    simulate: Callable[..., dict[str, np.ndarray]],
+    s: dict,
+    conds: Sequence[tuple[str, dict]],
+    *,
+    seed: int,
+    out_dir: str | os.PathLike,
+    progress: bool,
+    version: int,
+) -> dict:
+    """Run (or resume) every condition and repetition of a study's resolved settings ``s``.
+
+    Returns ``settings`` (flat), ``conditions`` (names) and ``results``:
+    ``{condition: {name: ndarray stacked over repetitions}}``. A repetition's
+    result does not depend on how many repetitions or workers there are.
+    """
+    sim_keys = {k: v for k, v in s.items() if k not in ("workers", "n_reps")}
+    jobs = [
+        (f"{study}_{name}_rep{r}",
+         {"settings": sim_keys, "agent": agent, "seed": seed, "rep": r, "version": version})
+        for name, agent in conds
+        for r in range(s["n_reps"])
+    ]
+    done = run_jobs(simulate, jobs, out_dir, workers=s["workers"], progress=progress, desc=study)
+    results = {}
+    for name, _ in conds:
+        reps = [done[f"{study}_{name}_rep{r}"] for r in range(s["n_reps"])]
+        results[name] = {k: np.stack([rep[k] for rep in reps]) for k in reps[0]}
+    return {"settings": s, "conditions": [c for c, _ in conds], "results": results}
 
 
 def write_csv(frame, path: str | os.PathLike) -> None:

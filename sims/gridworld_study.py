@@ -22,7 +22,7 @@ import numpy as np
 from modfit.agent.config import AgentConfig
 from modfit.tasks.registry import make_task
 from modfit.tasks.value_iteration import value_iteration
-from sims.common import resolve, run_jobs
+from sims.common import resolve, run_conditions
 
 #: Version of the per-repetition result format (part of each job's fingerprint,
 #: so runs saved by older code are recomputed, not loaded).
@@ -206,20 +206,7 @@ def run(
         ``{condition: {name: ndarray stacked over repetitions}}``.
     """
     s = resolve(SETTINGS if settings is None else settings, quick)
-    conds = conditions(s)
-    # a repetition does not depend on how many there are or on the worker count
-    sim_keys = {k: v for k, v in s.items() if k not in ("workers", "n_reps")}
-    jobs = [
-        (f"gridworld_{name}_rep{r}", {"settings": sim_keys, "agent": agent, "seed": seed, "rep": r,
-          "version": RESULT_VERSION})
-        for name, agent in conds
-        for r in range(s["n_reps"])
-    ]
-    done = run_jobs(
-        simulate, jobs, out_dir, workers=s["workers"], progress=progress, desc="gridworld"
+    return run_conditions(
+        "gridworld", simulate, s, conditions(s), seed=seed, out_dir=out_dir, progress=progress,
+        version=RESULT_VERSION,
     )
-    results = {}
-    for name, _ in conds:
-        reps = [done[f"gridworld_{name}_rep{r}"] for r in range(s["n_reps"])]
-        results[name] = {k: np.stack([rep[k] for rep in reps]) for k in reps[0]}
-    return {"settings": s, "conditions": [c for c, _ in conds], "results": results}
