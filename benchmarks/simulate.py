@@ -23,7 +23,7 @@ from modfit.tasks.registry import make_task
 class ReferenceStepAgent:
     """``ModularAgent``'s interface over :class:`ReferenceAgent` (the slow, plain step)."""
 
-    def __init__(self, inner: ModularAgentLike):
+    def __init__(self, inner: ReferenceAgent):
         self.inner = inner
 
     def begin_episode(self, obs, info, episode, n_episodes, rng):
@@ -36,9 +36,6 @@ class ReferenceStepAgent:
     def learn(self, obs, actions, active, G, own_rewards=None, last_step=False):
         own = np.full(self.inner.M, np.nan) if own_rewards is None else own_rewards
         self.inner.learn(np.asarray(obs), actions, active, G, own, last_step)
-
-
-ModularAgentLike = ReferenceAgent
 
 
 def steps_per_second(task_name, n_episodes, agent_factory=None, fast=False):
