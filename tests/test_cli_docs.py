@@ -9,7 +9,8 @@ DOC = Path(__file__).resolve().parents[1] / "docs" / "cli.md"
 
 
 def test_cli_doc_is_up_to_date():
-    assert DOC.read_text() == render(), "regenerate: python -m modfit.cli.reference_doc > docs/cli.md"
+    fix = "regenerate: python -m modfit.cli.reference_doc > docs/cli.md"
+    assert DOC.read_text() == render(), fix
 
 
 def test_every_subcommand_is_registered():
