@@ -79,3 +79,14 @@ def test_existing_output_is_not_overwritten(tmp_path, capsys):
     out.write_text("mine")
     assert main(["simulate", "bandit", "--out", str(out), "--no-progress"]) == 2
     assert out.read_text() == "mine"
+
+
+def test_task_setting_takes_a_list(tmp_path):
+    out = tmp_path / "walk.csv"
+    code = main(["simulate", "walkway", "--episodes", "1", "--task-setting",
+                 "turns=[-30,-15,0,15,30]", "--task-setting", "episode_len=20",
+                 "--out", str(out), "--no-progress"])
+    assert code == 0
+    log = read_log(out)
+    assert log.meta.settings["turns"] == [-30, -15, 0, 15, 30]
+    assert log.meta.modules[0].n_actions == 5

@@ -12,7 +12,7 @@ def parse_assignments(items, what: str = "--param", numeric: bool = True) -> dic
     """``["alpha=0.3", "beta=0.1"]`` -> ``{"alpha": 0.3, "beta": 0.1}``."""
     out = {}
     for item in items or []:
-        for part in str(item).split(",") if numeric else [item]:
+        for part in split_top_level(str(item)) if numeric else [item]:
             if not part.strip():
                 continue
             name, sep, value = part.partition("=")
@@ -21,6 +21,21 @@ def parse_assignments(items, what: str = "--param", numeric: bool = True) -> dic
                 raise UserError(f"{what} {part!r}: expected NAME=VALUE")
             out[name] = parse_value(value.strip(), f"{what} {name}") if numeric else value.strip()
     return out
+
+
+def split_top_level(text: str, sep: str = ",") -> list[str]:
+    """Split on ``sep`` outside brackets: ``"a=1,b=[2,3]"`` -> ``["a=1", "b=[2,3]"]``."""
+    parts, depth, start = [], 0, 0
+    for i, ch in enumerate(text):
+        if ch in "([{":
+            depth += 1
+        elif ch in ")]}":
+            depth -= 1
+        elif ch == sep and depth == 0:
+            parts.append(text[start:i])
+            start = i + 1
+    parts.append(text[start:])
+    return parts
 
 
 def parse_value(text: str, where: str):
