@@ -185,6 +185,15 @@ def make(out_dir, quick: bool = False, seed: int = 0, progress: bool = True) -> 
     }
     if "kalman" in accm:
         findings["kalman_over_variance"] = accm["kalman"] / accm["variance"]
+    # the same comparison repetition by repetition (the same seeds for every learner)
+    diff = acc["variance"][:, -1] - acc[best_fixed][:, -1]
+    n_reps = int(diff.size)
+    findings["variance_minus_best_fixed_per_rep"] = {
+        "mean": float(diff.mean()),
+        "se": float(diff.std(ddof=1) / np.sqrt(n_reps)) if n_reps > 1 else float("nan"),
+        "n_positive": int((diff > 0).sum()),
+        "n_reps": n_reps,
+    }
     write_json(findings, out / "findings.json")
     return findings
 

@@ -48,6 +48,10 @@ from analyses import walkway_cv as cv  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_DATA = REPO.parent / "shared" / "data" / "walkway-vr"
+
+#: Version of ``walkway_human.json``'s layout: a saved result of another
+#: version is not reused (the paper build runs the analysis again).
+RESULT_VERSION = 2
 CONDITIONS = ("none", "obst", "targ", "both")
 MODULES = ("target", "obstacle", "path")
 FIXED_GAMMA = 0.5
@@ -605,11 +609,15 @@ def run(data_dir: Path, out_dir: Path, *, quick: bool = False, jobs: int = 1, se
             None if reader is None else {"by_condition": by_cond(reader)}
         ),
         "timings_s": timings,
+        "result_version": RESULT_VERSION,
     }
     result["run_time_s"] = time.perf_counter() - t0
     result = _clean(result)
     text = json.dumps(result, indent=1, allow_nan=False)
-    (out_dir / "walkway_human.json").write_text(text + "\n", encoding="utf-8")
+    from modfit.formats.atomic import atomic_write
+
+    with atomic_write(out_dir / "walkway_human.json") as f:
+        f.write(text + "\n")
     return result
 
 

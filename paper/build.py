@@ -152,7 +152,10 @@ def run_stage(stage: Stage, folder: Path, *, quick: bool, seed: int, jobs: int,
     if stage.name == "walkway_human":
         from analyses import walkway_human as wh
 
-        if existed and not rerun:
+        saved = folder / "walkway_human.json"
+        current = saved.exists() and json.loads(saved.read_text(encoding="utf-8")).get(
+            "result_version") == wh.RESULT_VERSION
+        if existed and current and not rerun:
             return "reused (finished run of this size; --rerun to run again)"
         data = Path(walkway_data or wh.DEFAULT_DATA).expanduser().resolve()
         if not data.is_dir() or not any(data.glob("subj*/*.data")):
