@@ -258,3 +258,19 @@ def test_detect_and_top_level(tmp_path):
     (tmp_path / "vr").mkdir()
     (tmp_path / "vr" / "t1.data").write_text("")
     assert detect_format(tmp_path / "vr") == "walkway-vr"
+
+
+def test_convert_salvages_a_cut_mcap_only_when_asked(tmp_path, capsys):
+    from modfit.cli.main import main
+    from modfit.simulate import simulate_log
+
+    full = tmp_path / "full.mcap"
+    write_log(simulate_log("bandit", "bandit", n_subjects=2, seed=3), full)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(full.read_bytes()[: full.stat().st_size * 2 // 3])
+    assert main(["convert", str(cut), str(tmp_path / "a.csv")]) == 2
+    assert "--allow-truncated" in capsys.readouterr().err
+    assert main(["convert", str(cut), str(tmp_path / "b.csv"), "--allow-truncated"]) == 0
+    salvaged = read_log(tmp_path / "b.csv")
+    assert 0 < len(salvaged) < 800
+    assert any("damaged" in note for note in salvaged.meta.notes)

@@ -31,6 +31,10 @@ def register(subparsers) -> None:
         help="input format (default: detected from the content)",
     )
     p.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
+    p.add_argument(
+        "--allow-truncated", action="store_true",
+        help="MCAP input cut off before its footer: keep its complete steps (with a note)",
+    )
     p.set_defaults(func=run)
 
 
@@ -47,7 +51,10 @@ def run(args: argparse.Namespace) -> int:
     if not out.parent.exists():
         raise UserError(f"{out.parent} does not exist")
     in_format = args.from_format or detect_format(args.input)
-    log = read_log(args.input, format=in_format)
+    if args.allow_truncated and in_format != "mcap":
+        raise UserError(f"--allow-truncated is for MCAP input; {args.input} is {in_format}")
+    options = {"allow_truncated": True} if args.allow_truncated else {}
+    log = read_log(args.input, format=in_format, **options)
     write_log(log, out, format=out_format)
     n_sub = len(log.subjects)
     print(

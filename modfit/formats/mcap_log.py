@@ -311,7 +311,8 @@ def read_mcap_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> 
         msg = f"truncated {last} of {total} /steps messages; expected an MCAP footer{detail}"
         if not allow_truncated:
             raise LogFormatError(
-                path, msg + f"; pass allow_truncated=True to keep the {len(rows)} complete steps"
+                path, msg + f"; to keep the {len(rows)} complete steps: modfit convert "
+                "--allow-truncated (or read_mcap_log(..., allow_truncated=True))"
             )
         meta = dataclasses.replace(
             meta, notes=(*meta.notes, f"read from a damaged file: {msg}; {len(rows)} steps kept")
