@@ -215,9 +215,21 @@ class DaskExecutor(Executor):
             n = int(n_workers) if n_workers is not None else (os.cpu_count() or 1)
             if n < 1:
                 raise UserError(f"--workers {n_workers}: expected at least 1")
-            self._cluster = LocalCluster(
-                n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None
-            )
+            import dask
+
+            # a cold start (fresh venv, loaded machine) can take longer than the
+            # default connect timeout; try once more before giving up
+            with dask.config.set({"distributed.comm.timeouts.connect": "60s"}):
+                for attempt in (1, 2):
+                    try:
+                        self._cluster = LocalCluster(
+                            n_workers=n, threads_per_worker=1, processes=True,
+                            dashboard_address=None,
+                        )
+                        break
+                    except (OSError, TimeoutError):
+                        if attempt == 2:
+                            raise
             self._client = Client(self._cluster)
             self.n_workers = n
         else:
