@@ -227,7 +227,7 @@ class DaskExecutor(Executor):
                             dashboard_address=None,
                         )
                         break
-                    except (OSError, TimeoutError):
+                    except Exception:  # startup races surface as several error types
                         if attempt == 2:
                             raise
             self._client = Client(self._cluster)
