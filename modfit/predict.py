@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from modfit.agent.spec import index_within_runs
 from modfit.errors import UserError
 from modfit.fit import prepare_datasets
 from modfit.models.registry import get_model
@@ -49,9 +50,7 @@ def predict(log, fits: pd.DataFrame, model: str | None = None) -> pd.DataFrame:
         params = {n: float(row[n]) for n in names_p if n in row and not pd.isna(row[n])}
         logp = m.step_logprobs(params, data)
         episode = np.asarray(data.episode_index())
-        starts = np.r_[True, episode[1:] != episode[:-1]]
-        idx = np.arange(len(episode))
-        step = idx - np.maximum.accumulate(np.where(starts, idx, 0))
+        step = index_within_runs(np.r_[True, episode[1:] != episode[:-1]])
         frame = pd.DataFrame(
             {"subject": subject, "condition": cond, "episode": episode, "step": step, "logp": logp}
         )

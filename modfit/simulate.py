@@ -18,7 +18,7 @@ import pandas as pd
 from modfit.agent.adapters import SameModules
 from modfit.agent.agent import ModularAgent
 from modfit.agent.config import AgentConfig
-from modfit.agent.spec import ReplayData
+from modfit.agent.spec import ReplayData, index_within_runs
 from modfit.errors import ModelSpecError
 
 
@@ -184,11 +184,7 @@ def trajectory_frame(
     d = traj.data
     T = d.n_steps
     names = list(module_names)
-    step = np.zeros(T, dtype=np.int64)
-    if T:
-        starts = d.episode_starts()
-        idx = np.arange(T)
-        step = idx - np.maximum.accumulate(np.where(starts, idx, 0))
+    step = index_within_runs(d.episode_starts())
     active_str = np.array(
         ["|".join(n for n, a in zip(names, row, strict=True) if a) for row in d.active]
     )

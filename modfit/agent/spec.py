@@ -35,6 +35,17 @@ class ModuleSpec:
             )
 
 
+def index_within_runs(starts: np.ndarray) -> np.ndarray:
+    """Position of each element within its run, runs beginning where ``starts`` is True.
+
+    ``index_within_runs([True, False, False, True, False])`` is ``[0, 1, 2, 0, 1]``
+    (the ``step`` of each row within its episode). ``starts[0]`` must be True.
+    """
+    starts = np.asarray(starts, dtype=bool)
+    idx = np.arange(starts.shape[0])
+    return idx - np.maximum.accumulate(np.where(starts, idx, 0))
+
+
 @dataclass
 class ReplayData:
     """One subject's steps as the arrays every kernel reads.

@@ -13,7 +13,7 @@ import os
 import numpy as np
 import pandas as pd
 
-from modfit.agent.spec import ModuleSpec
+from modfit.agent.spec import ModuleSpec, index_within_runs
 from modfit.errors import LogFormatError
 from modfit.formats.log import BehaviourLog, LogMeta
 
@@ -108,8 +108,7 @@ def read_bandit_csv(path: str | os.PathLike, *, columns=None) -> BehaviourLog:
         episode = np.zeros(len(raw), dtype=np.int64)
     starts = np.ones(len(raw), dtype=bool)
     starts[1:] = (subject[1:] != subject[:-1]) | (episode[1:] != episode[:-1])
-    idx = np.arange(len(raw))
-    step = idx - np.maximum.accumulate(np.where(starts, idx, 0))
+    step = index_within_runs(starts)
     steps = pd.DataFrame(
         {
             "subject": subject,

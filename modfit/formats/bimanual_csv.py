@@ -14,7 +14,7 @@ import os
 import numpy as np
 import pandas as pd
 
-from modfit.agent.spec import ModuleSpec
+from modfit.agent.spec import ModuleSpec, index_within_runs
 from modfit.errors import LogFormatError
 from modfit.formats.csv_log import infer_text_column
 from modfit.formats.log import BehaviourLog, LogMeta
@@ -225,8 +225,7 @@ def read_bimanual_csv(
         notes.append(f"episodes: one per {ep_col}, numbered 0, 1, ... in order of appearance")
 
     starts = np.r_[True, (sc[1:] != sc[:-1]) | (episode[order][1:] != episode[order][:-1])]
-    idx = np.arange(len(order))
-    step_sorted = idx - np.maximum.accumulate(np.where(starts, idx, 0))
+    step_sorted = index_within_runs(starts)
     condition = "separate" if separate else "summed"
     out = {
         "subject": subj.to_numpy(dtype=object)[order],
