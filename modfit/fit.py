@@ -185,19 +185,13 @@ def _relabel(result: FitResult, keys: dict, failed: dict, model, log) -> FitResu
     return out
 
 
-def _fit_chunk(model_name, log, subjects, seeds, free, fixed, priors, method, starts):
-    """Worker: fit some subjects of a log (the model is rebuilt from its name)."""
+def _fit_chunk(model_name, meta, datasets, seeds, free, fixed, priors, method, starts):
+    """Worker: fit some subjects' prepared data (the model is rebuilt from its name)."""
     m = get_model(model_name)
-    datasets = {key: m.prepare(*_part(log, key)) for key in subjects}
     return fit_subjects(
-        m.spec(log.meta), datasets, free=free, fixed=fixed, priors=priors, method=method,
+        m.spec(meta), datasets, free=free, fixed=fixed, priors=priors, method=method,
         starts=starts, seed=list(seeds), progress=False,
     )
-
-
-def _part(log, key):
-    subject, _, cond = key.partition("@")
-    return (_condition_log(log.subset([subject]), cond) if cond else log), subject
 
 
 def _fit_in_processes(model_name, log, datasets, free, fixed, priors, method, starts, seed,
@@ -217,8 +211,8 @@ def _fit_in_processes(model_name, log, datasets, free, fixed, priors, method, st
     with process_pool(workers) as pool:
         futures = [
             pool.submit(
-                _fit_chunk, model_name, log, [keys[i] for i in c], [seeds[i] for i in c],
-                free, fixed, priors, method, starts,
+                _fit_chunk, model_name, log.meta, {keys[i]: datasets[keys[i]] for i in c},
+                [seeds[i] for i in c], free, fixed, priors, method, starts,
             )
             for c in chunks
         ]
