@@ -163,11 +163,6 @@ class AgentModel:
                 f"model {self.name!r} is for {', '.join(self.tasks)} logs; "
                 f"{log.path} holds a {meta.task!r} log"
             )
-        if self.needs_module_rewards:
-            cols = [f"reward_{m}" for m in meta.module_names]
-            missing = [c for c in cols if c not in log.steps.columns]
-            if missing and not isinstance(self.make_adapter(), SameModules | JointModule):
-                raise ModelSpecError(f"model {self.name!r} needs columns {missing} in {log.path}")
 
     def prepare(self, log, subject: str) -> AgentData:
         """One subject's data in the agent's view (done once per subject per fit)."""
