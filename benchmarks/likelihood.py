@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from modfit.agent.reference import reference_loglik
 from modfit.fit import fit
-from modfit.likelihood import expert_reference
+from modfit.kernels.reference import expert as expert_reference
+from modfit.kernels.reference.agent import reference_loglik
 from modfit.models.registry import get_model
 from modfit.simulate import simulate_log
 

@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from modfit.agent.reference import ReferenceAgent
+from modfit.kernels.reference.agent import ReferenceAgent
 from modfit.models.registry import get_model
 from modfit.simulate import TASK_AGENT_DEFAULTS, run_agent
 from modfit.tasks.registry import make_task

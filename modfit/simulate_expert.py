@@ -13,7 +13,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from modfit.agent.spec import ReplayData
-from modfit.likelihood import expert as kernels
+from modfit.kernels import expert as kernels
 from modfit.models.expert import distances_after_turns, geometry_settings, module_sign
 from modfit.simulate import Trajectory
 

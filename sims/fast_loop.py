@@ -5,8 +5,8 @@ the agent from Python (a few microseconds per step plus the task's Python
 ``step``); here each episode's steps run inside one ``numba.njit`` function
 that calls the *same* compiled pieces:
 
-- the agent's kernels :func:`modfit.agent.kernels.act` and
-  :func:`modfit.agent.kernels.learn_step` (eq. 10, eqs. 14-20, 17-18);
+- the agent's kernels :func:`modfit.kernels.agent.act` and
+  :func:`modfit.kernels.agent.learn_step` (eq. 10, eqs. 14-20, 17-18);
 - the tasks' own compiled transitions
   (:func:`modfit.tasks.gridworld.grid_transition`,
   :func:`modfit.tasks.foraging.forage_transition`,
@@ -39,7 +39,7 @@ from numba import njit
 
 from modfit.agent.agent import ModularAgent
 from modfit.agent.config import HP_TAU, AgentConfig
-from modfit.agent.kernels import act, learn_step
+from modfit.kernels.agent import act, learn_step
 from modfit.simulate import _as_int_seed
 from modfit.tasks.foraging import ABSENT as FORAGE_ABSENT
 from modfit.tasks.foraging import MOVES as FORAGE_MOVES

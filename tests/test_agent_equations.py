@@ -26,7 +26,7 @@ def test_eq10_shared_softmax_sums_module_values():
     ag.Q[1, 0] = [0.0, 0.5]
     # summed Q = [1.0, 0.5]; / tau = [2, 1]; P(a=0) = e^2 / (e^2 + e^1)
     expected = math.log(math.exp(2) / (math.exp(2) + math.exp(1)))
-    from modfit.agent import kernels
+    from modfit.kernels import agent as kernels
 
     work = np.empty(2)
     lp = kernels.action_logprob(
@@ -39,7 +39,7 @@ def test_eq10_separate_actions_factorise():
     ag = agent(tau=1.0, shared=False)
     ag.Q[0, 0] = [1.0, 0.0]
     ag.Q[1, 0] = [0.0, 2.0]
-    from modfit.agent import kernels
+    from modfit.kernels import agent as kernels
 
     lp = kernels.action_logprob(
         ag.Q, np.array([0, 0]), np.array([0, 1]), BOTH, ag.n_actions, 1.0, False, np.empty(2)

@@ -4,11 +4,11 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from modfit.agent import kernels
 from modfit.agent.agent import ModularAgent, kalman_size, table_shape
 from modfit.agent.config import CREDIT_RULES, AgentConfig
-from modfit.agent.reference import ReferenceAgent, reference_loglik, schedule_softmax
 from modfit.agent.spec import ModuleSpec, ReplayData
+from modfit.kernels import agent as kernels
+from modfit.kernels.reference.agent import ReferenceAgent, reference_loglik, schedule_softmax
 
 
 def random_log(rng, modules, shared, T=120, episode_len=10):

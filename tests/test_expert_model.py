@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from modfit.likelihood import expert as kernels
-from modfit.likelihood import expert_reference as ref
+from modfit.kernels import expert as kernels
+from modfit.kernels.reference import expert as ref
 from modfit.models.expert import distances_after_turns
 
 VR = Path(__file__).resolve().parents[2] / "shared" / "data" / "walkway-vr"

@@ -6,10 +6,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from modfit.agent import kernels
 from modfit.agent.config import HP_TAU, AgentConfig
 from modfit.agent.spec import ModuleSpec
 from modfit.errors import ModelSpecError
+from modfit.kernels import agent as kernels
 
 KALMAN_MAX_ENTRIES = 6000
 

@@ -24,13 +24,13 @@ import numpy as np
 import pandas as pd
 import scipy.sparse as sp
 
-from modfit.agent import kernels
 from modfit.agent.agent import kalman_size, table_shape
 from modfit.agent.config import AgentConfig
 from modfit.agent.spec import ModuleSpec, ReplayData
 from modfit.checks import check_status
 from modfit.checks.identifiability import Identifiability, analyse_design, build_design
 from modfit.errors import UserError
+from modfit.kernels import agent as kernels
 
 #: Tolerance of "the true reward of an entry varies across its visits".
 TRUTH_VARIES_TOL = 1e-9
@@ -462,7 +462,7 @@ def online_estimates(
     """Replay only the agent's credit assignment (eqs. 14-16, 20) along a log.
 
     Each step calls the agent's compiled kernel
-    :func:`modfit.agent.kernels.credit_update` with the log's active modules,
+    :func:`modfit.kernels.agent.credit_update` with the log's active modules,
     states, actions and global reward, exactly as the learning agent does
     (value learning and action choice play no part in the reward estimates).
 

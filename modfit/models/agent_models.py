@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from modfit.agent import kernels
 from modfit.agent.adapters import JointModule, SameModules
 from modfit.agent.agent import kalman_size, table_shape
 from modfit.agent.config import (
@@ -30,6 +29,7 @@ from modfit.agent.config import (
 )
 from modfit.agent.spec import ReplayData
 from modfit.errors import ModelSpecError
+from modfit.kernels import agent as kernels
 from modfit.models.parameters import Parameter
 from modfit.models.spec import ModelSpec
 

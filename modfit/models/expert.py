@@ -36,7 +36,7 @@ import numpy as np
 import pandas as pd
 
 from modfit.errors import ModelSpecError
-from modfit.likelihood import expert as kernels
+from modfit.kernels import expert as kernels
 from modfit.models.parameters import Parameter
 from modfit.models.spec import ModelSpec
 

@@ -9,7 +9,7 @@ bin: a deterministic transition. The unit reward is earned on reaching the
 object (edge distance <= 0 after the step): for targets and obstacles that ends
 the module's task (picked up, or hit); for the path module being on the path
 pays at every step and does not end it. ``Qunit`` then comes from value
-iteration with the module's discount (:func:`modfit.likelihood.expert.unit_values`).
+iteration with the module's discount (:func:`modfit.kernels.expert.unit_values`).
 """
 
 from __future__ import annotations

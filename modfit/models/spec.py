@@ -79,6 +79,13 @@ class ModelSpec:
     n_obs : callable
         ``n_obs(data) -> int``: the number of observations, BIC's ``n``.
         Default :func:`default_n_obs`.
+    loglik_grad : callable, optional
+        ``loglik_grad(theta, data, which) -> (float, ndarray)``: the
+        log-likelihood at the full natural-scale vector ``theta`` and its exact
+        gradient with respect to ``theta[which]`` (``which``: int64 positions,
+        in the order given), computed in one pass. Fitters and samplers use it
+        when given; a model without it falls back to finite differences (MLE,
+        MAP, EM) or is refused (NUTS).
     """
 
     name: str
@@ -87,6 +94,7 @@ class ModelSpec:
     description: str = ""
     loglik_batch: Callable[[np.ndarray, Any], np.ndarray] | None = None
     n_obs: Callable[[Any], int] = field(default=default_n_obs)
+    loglik_grad: Callable[[np.ndarray, Any, np.ndarray], tuple[float, np.ndarray]] | None = None
 
     def __post_init__(self) -> None:
         params = tuple(self.parameters)
@@ -263,6 +271,28 @@ class FreeParams:
         """Log-likelihood at free values ``x``; NaN becomes ``-inf``."""
         v = float(self.spec.loglik(self.full(x), data))
         return -np.inf if np.isnan(v) else v
+
+    @property
+    def has_gradient(self) -> bool:
+        """Whether the model computes its exact gradient (``spec.loglik_grad``)."""
+        return self.spec.loglik_grad is not None
+
+    def loglik_grad(self, x: np.ndarray, data: Any) -> tuple[float, np.ndarray]:
+        """Log-likelihood at free values ``x`` and its exact gradient with respect to ``x``.
+
+        A NaN log-likelihood becomes ``-inf``; the gradient is returned as the
+        kernel computed it (it may hold NaN or inf where the model is extreme).
+
+        Raises
+        ------
+        ModelSpecError
+            When the model has no exact gradient.
+        """
+        if self.spec.loglik_grad is None:
+            raise ModelSpecError(f"model {self.spec.name!r} has no exact gradient")
+        v, g = self.spec.loglik_grad(self.full(x), data, self.index)
+        v = float(v)
+        return (-np.inf if np.isnan(v) else v), np.asarray(g, dtype=float).reshape(-1)
 
     def loglik_batch(self, X: np.ndarray, data: Any) -> np.ndarray:
         """Log-likelihoods at the rows of ``X`` (shape ``(K, k)``); NaN becomes ``-inf``.

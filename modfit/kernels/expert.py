@@ -11,7 +11,7 @@ persistence term per unit ``kappa`` as a vector ``costurn[a]``: ``cos(turn_a)``,
 or the von Mises bump ``exp(nu * (cos(turn_a) - 1))`` of ``walkway-expert-vm``.
 ``P(a) = softmax(U)``: the temperature is fixed at 1, so weights are in units of the temperature
 (the identifiability convention). The plain-Python reference of each kernel is
-in :mod:`modfit.likelihood.expert_reference`.
+in :mod:`modfit.kernels.reference.expert`.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 One definition of the model serves the simulator and the likelihood: both call
 :func:`action_logprob` / :func:`act` to score or choose an action and
 :func:`learn_step` to learn from its outcome. The plain-Python reference of every
-function here is in :mod:`modfit.agent.reference`; tests compare them.
+function here is in :mod:`modfit.kernels.reference.agent`; tests compare them.
 
 Array conventions (see ``docs/architecture.md``): ``Q``, ``R`` (reward estimates
 ``rhat``) and ``P`` (their variances) are ``[M, S, A]``; ``C`` is the full

@@ -1,6 +1,6 @@
 """Plain-Python reference of the modular agent: the equations, written to be read.
 
-Each function mirrors a compiled kernel of :mod:`modfit.agent.kernels`, step for
+Each function mirrors a compiled kernel of :mod:`modfit.kernels.agent`, step for
 step and random draw for random draw, without numba and without the packed
 arrays: module tables are separate arrays held in lists, and the equations keep
 the chapter's numbers. Tests compare the two value for value.

@@ -1,4 +1,4 @@
-"""Plain-numpy reference of :mod:`modfit.likelihood.expert`, written as the equations."""
+"""Plain-numpy reference of :mod:`modfit.kernels.expert`, written as the equations."""
 
 from __future__ import annotations
 

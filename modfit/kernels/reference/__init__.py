@@ -1,0 +1,1 @@
+"""Plain-Python references of :mod:`modfit.kernels`, one file per kernel file."""
