@@ -7,7 +7,7 @@ unbounded space of :mod:`modfit.fitting.transforms`. See ``docs/fitting.md``.
 from modfit.fitting.bms import BMSResult, bms, exceedance
 from modfit.fitting.compare import compare
 from modfit.fitting.hierarchical import fit_hierarchical
-from modfit.fitting.laplace import LaplaceResult, hessian_fd, laplace
+from modfit.fitting.laplace import LaplaceResult, hessian_fd, hessian_from_gradient, laplace
 from modfit.fitting.optimize import ConvergenceWarning, fit_subject, fit_subjects
 from modfit.fitting.results import FitResult, SubjectFit
 from modfit.fitting.transforms import Transform
@@ -26,5 +26,6 @@ __all__ = [
     "fit_subject",
     "fit_subjects",
     "hessian_fd",
+    "hessian_from_gradient",
     "laplace",
 ]

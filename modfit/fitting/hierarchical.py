@@ -21,20 +21,19 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from modfit.errors import ModelSpecError
+from modfit.fitting.finish import finish_fit
+from modfit.fitting.objective import GaussianPrior, Problem
 from modfit.fitting.optimize import (
-    Problem,
+    ConvergenceWarning,
     _warn,
     child_seeds,
-    finish_fit,
-    gaussian_logprior,
     run_starts,
     settings_dict,
-    start_points,
 )
 from modfit.fitting.results import FitResult, SubjectFit
+from modfit.fitting.starts import start_points
 from modfit.fitting.transforms import Transform
 from modfit.models.spec import FreeParams, ModelSpec
 
@@ -70,7 +69,7 @@ def _estep_one(
     maxiter: int,
 ) -> SubjectFit:
     subject, data, seed, z_prev = item
-    problem = Problem(view, data, transform, gaussian_logprior(mu, cov))
+    problem = Problem(view, data, transform, GaussianPrior(mu, cov))
     try:
         if z_prev is not None and np.all(np.isfinite(z_prev)):
             Z0 = np.atleast_2d(z_prev)
@@ -205,6 +204,8 @@ def fit_hierarchical(
     finally:
         if bar is not None:
             bar.close()
+    import pandas as pd
+
     sd = np.sqrt(np.diag(Sigma))
     mean, nsd, median = group_natural_moments(transform, mu, sd)
     table = pd.DataFrame(
@@ -214,8 +215,6 @@ def fit_hierarchical(
     _warn(fits)
     if not converged:
         import warnings
-
-        from modfit.fitting.optimize import ConvergenceWarning
 
         warnings.warn(
             f"hierarchical EM stopped after {n_iter} iterations without converging "

@@ -4,8 +4,10 @@ Everything is computed in the transformed (unbounded) space, where the
 posterior is closer to Gaussian, and mapped to the natural scale by the delta
 method. Conventions (also in ``docs/fitting.md``):
 
-- ``hessian`` is the finite-difference Hessian of ``-logpost(z)`` (of
-  ``-loglik(z)`` for MLE).
+- ``hessian`` is the Hessian of ``-logpost(z)`` (of ``-loglik(z)`` for MLE):
+  central differences of the exact gradient when the model has one
+  (:func:`hessian_from_gradient`, ``2k`` gradient passes, symmetrised), else
+  second differences of the value (:func:`hessian_fd`, ``2k^2 + 1`` values).
 - ``se_x = |dx/dz| * sqrt(diag(H^-1))`` (delta method).
 - MAP / hierarchical: ``LME = logpost(z*) + k/2 log(2 pi) - 1/2 log|H|``, with
   ``logpost`` including the prior density on the transformed scale.
@@ -25,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["LaplaceResult", "hessian_fd", "fd_steps", "laplace"]
+__all__ = ["LaplaceResult", "hessian_fd", "hessian_from_gradient", "fd_steps", "laplace"]
 
 _LOG_2PI = math.log(2.0 * math.pi)
 
@@ -81,6 +83,40 @@ def hessian_fd(
         H[i, j] = H[j, i] = (pp - pm - mp + mm) / (4.0 * h[i] * h[j])
     H[~np.isfinite(H)] = np.nan
     return H, f0
+
+
+def hessian_from_gradient(
+    grad: Callable[[np.ndarray], np.ndarray], z: np.ndarray, rel: float = 1e-5
+) -> np.ndarray:
+    """Hessian as central differences of an exact gradient, symmetrised.
+
+    Parameters
+    ----------
+    grad : callable
+        ``grad(z) -> (k,)``, the gradient of the scalar function.
+    z : ndarray
+        The point, shape ``(k,)``.
+    rel : float
+        Relative step (``~eps**(1/3)``: the gradient is exact, so the error is
+        the ``h^2`` truncation plus rounding ``eps / h``).
+
+    Returns
+    -------
+    ndarray, shape (k, k)
+        ``(H + H.T) / 2`` with ``H[:, i] = (g(z + h_i e_i) - g(z - h_i e_i)) / (2 h_i)``;
+        NaN entries where a gradient was not finite.
+    """
+    z = np.asarray(z, dtype=float)
+    k = z.shape[0]
+    h = fd_steps(z, rel)
+    H = np.empty((k, k))
+    for i in range(k):
+        step = np.zeros(k)
+        step[i] = h[i]
+        H[:, i] = (np.asarray(grad(z + step)) - np.asarray(grad(z - step))) / (2.0 * h[i])
+    H = 0.5 * (H + H.T)
+    H[~np.isfinite(H)] = np.nan
+    return H
 
 
 @dataclass

@@ -1,17 +1,18 @@
-"""Maximum-likelihood and MAP fits of one subject or many, from several starts.
+"""Maximum-likelihood and MAP fits of one subject or many: the loop over starts.
 
-The optimiser is scipy's L-BFGS-B in the transformed (unbounded) space of
-:mod:`modfit.fitting.transforms`, with central-difference gradients; when the
-model has a ``loglik_batch`` all ``2k + 1`` points of a gradient are scored in
-one call. The first start is the declared defaults; the others are drawn from
-``np.random.default_rng(seed)``: from the priors (MAP, when every free
-parameter has one) or uniformly in a box of the transformed space.
+The optimiser is scipy's L-BFGS-B (``jac=True``) in the transformed
+(unbounded) space of :mod:`modfit.fitting.transforms`, on the objective of
+:mod:`modfit.fitting.objective` (exact gradients when the model has them,
+central differences otherwise), from the starts of
+:mod:`modfit.fitting.starts`; :mod:`modfit.fitting.finish` turns the best start
+into a :class:`SubjectFit` (Laplace approximation, criteria, flags).
 
-A point where the likelihood is NaN or ``-inf``, or raises, is "impossible": the
-optimiser sees a large finite penalty there and backs off. A start that ends
-impossible fails; when every start fails the :class:`SubjectFit` says so in
-``error`` instead of raising, so the other subjects of :func:`fit_subjects`
-still fit.
+A start fails, with a message that says why, when its point is not finite,
+when the model is impossible there, when the likelihood raises, or when the
+optimiser stops where the objective is not finite. A start whose optimum has
+a non-finite exact gradient is not converged. When every start fails the
+:class:`SubjectFit` says so in ``error`` instead of raising, so the other
+subjects of :func:`fit_subjects` still fit.
 """
 
 from __future__ import annotations
@@ -20,334 +21,102 @@ import functools
 import math
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from scipy.optimize import minimize
 
 from modfit.errors import ModelSpecError
-from modfit.fitting.laplace import fd_steps, hessian_fd, laplace
+from modfit.fitting.finish import StartRun, finish_fit
+from modfit.fitting.objective import PENALTY, NaturalPrior, Problem
 from modfit.fitting.results import FitResult, SubjectFit
+from modfit.fitting.starts import resolve_priors, start_points, z_bounds
 from modfit.fitting.transforms import Transform
-from modfit.models.priors import Prior, Uniform, as_prior
+from modfit.models.priors import Prior
 from modfit.models.spec import FreeParams, ModelSpec
 
-__all__ = ["ConvergenceWarning", "fit_subject", "fit_subjects", "Problem"]
-
-_PENALTY = 1e10  # objective seen by L-BFGS-B where the model is impossible
-_GRAD_REL = 6e-6  # ~eps**(1/3)
-_HESS_REL = 1e-4  # ~eps**(1/4)
-_Z_LIMIT = 30.0  # |z| box for logit/log transforms: keeps the optimiser off infinity
-_BEST_WITHIN = 0.01
-
-
-class ConvergenceWarning(UserWarning):
-    """The optimiser did not report success (statsmodels' warning of the same name)."""
-
-
-# -----------------------------------------------------------------------------
-# the objective of one subject
-# -----------------------------------------------------------------------------
-@dataclass
-class Problem:
-    """One subject's objective in the transformed space.
-
-    ``logpost(z) = loglik(x(z)) + logprior(z)``; ``logprior`` is zero for MLE,
-    the natural-scale priors plus the Jacobian for MAP, a Gaussian on ``z`` for
-    hierarchical fits.
-
-    Attributes
-    ----------
-    view : FreeParams
-    data : Any
-    transform : Transform
-    logprior : callable or None
-        ``logprior(Z) -> (K,)`` for ``Z`` of shape ``(K, k)``.
-    """
-
-    view: FreeParams
-    data: Any
-    transform: Transform
-    logprior: Callable[[np.ndarray], np.ndarray] | None = None
-
-    def logpost_batch(self, Z: np.ndarray) -> np.ndarray:
-        """Objective at the rows of ``Z``; ``-inf`` where impossible."""
-        Z = np.atleast_2d(np.asarray(Z, dtype=float))
-        with np.errstate(all="ignore"):
-            out = self.view.loglik_batch(self.transform.to_natural(Z), self.data)
-            if self.logprior is not None:
-                out = out + self.logprior(Z)
-        out = np.where(np.isnan(out) | (out == np.inf), -np.inf, out)
-        return out
-
-    def logpost(self, z: np.ndarray) -> float:
-        """Objective at one point."""
-        return float(self.logpost_batch(z)[0])
-
-    def loglik(self, z: np.ndarray) -> float:
-        """Log-likelihood at one point of the transformed space."""
-        with np.errstate(all="ignore"):
-            return float(self.view.loglik(self.transform.to_natural(z), self.data))
-
-    def value_and_grad(self, z: np.ndarray) -> tuple[float, np.ndarray]:
-        """``-logpost`` and its central-difference gradient (one batched call)."""
-        k = z.shape[0]
-        h = fd_steps(z, _GRAD_REL)
-        E = np.diag(h)
-        f = -self.logpost_batch(np.vstack([z[None, :], z + E, z - E]))
-        f0, fp, fm = f[0], f[1:k + 1], f[k + 1:]
-        if not np.isfinite(f0):
-            return _PENALTY, np.zeros(k)
-        okp, okm = np.isfinite(fp), np.isfinite(fm)
-        with np.errstate(all="ignore"):
-            g = np.where(
-                okp & okm,
-                (fp - fm) / (2 * h),
-                np.where(okp, (fp - f0) / h, np.where(okm, (f0 - fm) / h, 0.0)),
-            )
-        return float(f0), g
-
-
-def natural_logprior(
-    transform: Transform, priors: Sequence[Prior]
-) -> Callable[[np.ndarray], np.ndarray]:
-    """``logprior(Z)`` for natural-scale priors: ``sum log p(x(z)) + log|dx/dz|``."""
-
-    def logprior(Z: np.ndarray) -> np.ndarray:
-        X = transform.to_natural(Z)
-        out = transform.log_jacobian(Z)
-        for i, p in enumerate(priors):
-            out = out + p.logpdf(X[..., i])
-        return np.asarray(out, dtype=float)
-
-    return logprior
-
-
-def gaussian_logprior(mu: np.ndarray, cov: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
-    """``logprior(Z)`` for a Gaussian ``N(mu, cov)`` on the transformed space."""
-    mu = np.asarray(mu, dtype=float)
-    L = np.linalg.cholesky(np.asarray(cov, dtype=float))
-    const = -0.5 * mu.shape[0] * math.log(2 * math.pi) - float(np.sum(np.log(np.diag(L))))
-    Linv = np.linalg.inv(L)
-
-    def logprior(Z: np.ndarray) -> np.ndarray:
-        d = (np.atleast_2d(Z) - mu) @ Linv.T
-        return const - 0.5 * np.sum(d * d, axis=-1)
-
-    return logprior
-
-
-# -----------------------------------------------------------------------------
-# settings shared by the fitters
-# -----------------------------------------------------------------------------
-def resolve_priors(
-    view: FreeParams, priors: Mapping[str, Prior | str] | None, method: str
-) -> list[Prior | None]:
-    """The prior of each free parameter: the fit's override, else the declared one.
-
-    For ``method="map"`` a free parameter without a prior gets ``uniform(lo, hi)``
-    when both its bounds are finite; an unbounded one without a prior is a
-    :class:`ModelSpecError` (its evidence would be undefined).
-    """
-    priors = dict(priors or {})
-    for name in priors:
-        view.spec.index(name)
-        if name not in view.free:
-            raise ModelSpecError(f"prior given for {name!r}, which is not a free parameter")
-    out: list[Prior | None] = []
-    for p in view.parameters:
-        pr = as_prior(priors[p.name]) if p.name in priors else p.prior
-        if pr is None and method == "map":
-            if math.isfinite(p.lower) and math.isfinite(p.upper):
-                pr = Uniform(p.lower, p.upper)
-            else:
-                raise ModelSpecError(
-                    f"MAP needs a prior for {p.name!r} (bounds [{p.lower}, {p.upper}]); "
-                    f"declare one on the Parameter or pass priors={{{p.name!r}: "
-                    "'normal(0, 10)'}"
-                )
-        out.append(pr)
-    return out
-
-
-def start_points(
-    view: FreeParams,
-    transform: Transform,
-    starts: int | np.ndarray,
-    rng: np.random.Generator,
-    priors: Sequence[Prior | None] | None = None,
-) -> np.ndarray:
-    """Starting points in the transformed space, shape ``(n, k)``.
-
-    Parameters
-    ----------
-    starts : int or array_like
-        A count (the first start is the defaults, the rest random) or explicit
-        natural-scale starting points of shape ``(n, k)``.
-    priors : sequence, optional
-        When every entry is a prior, random starts are drawn from them;
-        otherwise uniformly: ``z ~ U(-3, 3)`` for two bounds, the default's
-        ``z`` ``+- 2`` for one bound or none (scaled by ``max(1, |default|)``).
-    """
-    if not np.isscalar(starts):
-        X = np.atleast_2d(np.asarray(starts, dtype=float))
-        if X.shape[1] != view.k:
-            raise ModelSpecError(
-                f"explicit starts need {view.k} columns ({', '.join(view.free)}), "
-                f"got {X.shape[1]}"
-            )
-        return transform.to_unbounded(X, eps=1e-6)
-    n = int(starts)
-    if n < 1:
-        raise ModelSpecError(f"starts must be >= 1, got {n}")
-    z0 = transform.to_unbounded(view.defaults, eps=1e-6)
-    Z = np.empty((n, view.k))
-    Z[0] = z0
-    if n == 1:
-        return Z
-    use_priors = priors is not None and all(p is not None for p in priors)
-    for i, p in enumerate(view.parameters):
-        kind = transform.kind[i]
-        if use_priors:
-            x = np.asarray(priors[i].sample(rng, n - 1), dtype=float)  # type: ignore[index]
-            x = np.clip(x, p.lower, p.upper)
-            Z[1:, i] = transform.to_unbounded(_col(view, x, i), eps=1e-6)[:, i]
-        elif kind == 0:
-            Z[1:, i] = rng.uniform(-3.0, 3.0, n - 1)
-        else:
-            c = z0[i] if abs(z0[i]) < 10 else 0.0
-            scale = 1.0 if kind != 3 else max(1.0, abs(c))
-            Z[1:, i] = c + scale * rng.uniform(-2.0, 2.0, n - 1)
-    return Z
-
-
-def _col(view: FreeParams, x: np.ndarray, i: int) -> np.ndarray:
-    X = np.tile(view.defaults, (x.shape[0], 1))
-    X[:, i] = x
-    return X
-
-
-def _z_bounds(transform: Transform) -> list[tuple[float | None, float | None]]:
-    return [
-        (None, None) if kind == 3 else (-_Z_LIMIT, _Z_LIMIT) for kind in transform.kind
-    ]
-
-
-@dataclass
-class _Run:
-    z: np.ndarray | None
-    logpost: float
-    success: bool
-    message: str
-
+__all__ = ["ConvergenceWarning", "fit_subject", "fit_subjects", "run_starts", "Problem"]
 
 #: A line search that stopped where max |gradient| <= this * max(1, |objective|)
 #: counts as converged.
 _FLAT_GRADIENT = 1e-4
 
 
+class ConvergenceWarning(UserWarning):
+    """The optimiser did not report success (statsmodels' warning of the same name)."""
+
+
+def _describe(problem: Problem, z: np.ndarray) -> str:
+    with np.errstate(all="ignore"):
+        x = problem.transform.to_natural(z)
+    return ", ".join(f"{n}={v:.6g}" for n, v in zip(problem.view.free, x, strict=True))
+
+
+def _one_start(problem: Problem, z0: np.ndarray, bounds, tol: float, maxiter: int) -> StartRun:
+    if not np.all(np.isfinite(z0)):
+        return StartRun(None, -math.inf, False,
+                        f"the start is not finite ({_describe(problem, z0)})")
+    if not np.isfinite(problem.logpost(z0)):
+        return StartRun(None, -math.inf, False,
+                        f"the model is impossible at the start ({_describe(problem, z0)})")
+    r = minimize(problem.objective, z0, jac=True, method="L-BFGS-B", bounds=bounds,
+                 options={"ftol": tol, "gtol": 1e-6, "maxiter": maxiter})
+    z = np.asarray(r.x, dtype=float)
+    msg = str(r.message)
+    if not np.all(np.isfinite(z)):
+        return StartRun(None, -math.inf, False,
+                        f"the optimiser stopped at a non-finite point ({msg})")
+    bad_en_route = problem.n_bad_grad
+    if problem.exact_gradient:
+        lp, grad = problem.logpost_and_grad(z)
+        f, g = -lp, -grad
+    else:
+        lp = problem.logpost(z)
+        f, g = (problem.objective(z) if "ABNORMAL" in msg else (-lp, None))
+    if not np.isfinite(lp) or float(r.fun) >= PENALTY:
+        return StartRun(None, -math.inf, False,
+                        f"the optimiser stopped where the objective is not finite "
+                        f"({_describe(problem, z)}; {msg})")
+    ok = bool(r.success)
+    if not ok and "ABNORMAL" in msg and g is not None:
+        # the line search gives up when rounding (or finite-difference) noise
+        # dominates, often at the optimum: accept only a flat gradient
+        gmax = float(np.max(np.abs(g))) if g.size else 0.0
+        if gmax <= _FLAT_GRADIENT * max(1.0, abs(f)):
+            ok = True
+            msg = f"{msg} at a flat point (max |gradient| {gmax:.2g})"
+    if problem.n_bad_grad > bad_en_route:
+        ok = False
+        msg = (f"{msg}; NOT converged: the exact gradient is not finite at the optimum "
+               f"({_describe(problem, z)})")
+    elif bad_en_route:
+        msg = (f"{msg}; the exact gradient was not finite at {bad_en_route} point(s) on the "
+               f"way (e.g. {_describe(problem, problem.last_bad_grad)}), finite differences "
+               "were used there")
+    return StartRun(z, float(lp), ok, msg)
+
+
 def run_starts(
     problem: Problem, Z0: np.ndarray, *, tol: float, maxiter: int
-) -> tuple[_Run | None, list[_Run]]:
-    """Run L-BFGS-B from each row of ``Z0``; return the best run and all runs."""
-    bounds = _z_bounds(problem.transform)
-    runs: list[_Run] = []
-    for z0 in Z0:
+) -> tuple[StartRun | None, list[StartRun]]:
+    """Run L-BFGS-B from each row of ``Z0``; return the best run and all runs.
+
+    Each run records the likelihood values and gradients it computed.
+    """
+    bounds = z_bounds(problem.transform)
+    runs: list[StartRun] = []
+    for z0 in np.atleast_2d(Z0):
+        problem.reset_counts()
         try:
-            if not np.isfinite(problem.logpost(z0)):
-                runs.append(_Run(None, -math.inf, False, "the model is impossible at the start"))
-                continue
-            r = minimize(
-                problem.value_and_grad, z0, jac=True, method="L-BFGS-B", bounds=bounds,
-                options={"ftol": tol, "gtol": 1e-6, "maxiter": maxiter},
-            )
-            z = np.asarray(r.x, dtype=float)
-            lp = problem.logpost(z)
-            msg = str(r.message)
-            ok = bool(r.success)
-            if not ok and "ABNORMAL" in msg and np.isfinite(lp):
-                # L-BFGS-B's line search gives up when finite-difference noise
-                # dominates, often at the optimum: accept only a flat gradient.
-                f, g = problem.value_and_grad(z)
-                gmax = float(np.max(np.abs(g))) if g.size else 0.0
-                if gmax <= _FLAT_GRADIENT * max(1.0, abs(f)):
-                    ok = True
-                    msg = f"{msg} at a flat point (max |gradient| {gmax:.2g})"
-            runs.append(_Run(z, lp if np.isfinite(lp) else -math.inf,
-                             ok and np.isfinite(lp), msg))
+            run = _one_start(problem, z0, bounds, tol, maxiter)
         except Exception as e:  # a likelihood that raises fails this start only
-            runs.append(_Run(None, -math.inf, False, f"{type(e).__name__}: {e}"))
+            run = StartRun(None, -math.inf, False, f"{type(e).__name__}: {e}")
+        run.n_fev, run.n_gev = problem.n_fev, problem.n_gev
+        runs.append(run)
     finite = [r for r in runs if r.z is not None and np.isfinite(r.logpost)]
     if not finite:
         return None, runs
-    best = max(finite, key=lambda r: r.logpost)
-    return best, runs
-
-
-def _at_bound(x: np.ndarray, view: FreeParams, rel: float = 1e-6) -> tuple[str, ...]:
-    out = []
-    for xi, p in zip(x, view.parameters, strict=True):
-        width = p.upper - p.lower
-        hit = False
-        for b in (p.lower, p.upper):
-            if math.isfinite(b):
-                scale = width if math.isfinite(width) else max(1.0, abs(b))
-                hit |= abs(xi - b) <= rel * scale
-        if hit:
-            out.append(p.name)
-    return tuple(out)
-
-
-def finish_fit(
-    problem: Problem,
-    best: _Run | None,
-    runs: list[_Run],
-    *,
-    subject: str,
-    method: str,
-    flat_natural_prior: bool,
-    condition: str | None = None,
-) -> SubjectFit:
-    """Laplace approximation and the SubjectFit at the best run."""
-    view = problem.view
-    spec = view.spec
-    try:
-        n_obs = int(spec.n_obs(problem.data))
-    except Exception:  # the data itself may be what failed
-        n_obs = 0
-    if best is None:
-        msgs = sorted({r.message for r in runs})
-        return SubjectFit.failed(
-            subject, spec.name, method, spec.names, view.free,
-            f"every start failed ({len(runs)}): {'; '.join(msgs)}",
-            n_obs=n_obs, n_starts=len(runs), condition=condition,
-        )
-    z = best.z
-    assert z is not None
-    x = problem.transform.to_natural(z)
-    full = view.full(x)
-    ll = problem.loglik(z)
-    H, _ = hessian_fd(lambda Z: -problem.logpost_batch(Z), z, _HESS_REL)
-    lap = laplace(H, z, best.logpost, problem.transform.dx_dz(z),
-                  flat_natural_prior=flat_natural_prior)
-    k = view.k
-    finite = [r.logpost for r in runs if r.z is not None and np.isfinite(r.logpost)]
-    bound = _at_bound(x, view)
-    return SubjectFit(
-        subject=str(subject), model=spec.name, method=method,
-        params={n: float(v) for n, v in zip(spec.names, full, strict=True)},
-        se={n: float(s) for n, s in zip(view.free, lap.se, strict=True)},
-        loglik=ll, logpost=float(best.logpost), n_obs=n_obs, k=k,
-        aic=2 * k - 2 * ll,
-        bic=(k * math.log(n_obs) - 2 * ll) if n_obs > 0 else math.nan,
-        lme=lap.lme, converged=bool(best.success), at_bound=bool(bound),
-        n_starts=len(runs),
-        n_starts_at_best=sum(v >= best.logpost - _BEST_WITHIN for v in finite),
-        optima_range=(float(min(finite)), float(max(finite))),
-        hessian=H, hessian_pd=lap.pd, error=None, condition=condition,
-        message=best.message, free=view.free, bound_params=bound, z=z, cov_z=lap.cov_z,
-    )
+    return max(finite, key=lambda r: r.logpost), runs
 
 
 def _check_method(method: str) -> str:
@@ -378,8 +147,8 @@ def _fit_core(
     condition: Callable[[Any], str | None] | None = None,
 ) -> SubjectFit:
     subject, data, seed = item
-    logprior = natural_logprior(transform, plist) if method == "map" else None  # type: ignore[arg-type]
-    problem = Problem(view, data, transform, logprior)
+    prior = NaturalPrior(transform, plist) if method == "map" else None  # type: ignore[arg-type]
+    problem = Problem(view, data, transform, prior)
     cond = None
     if condition is not None:
         try:
@@ -516,6 +285,10 @@ def settings_dict(
         "starts": starts if np.isscalar(starts) else np.asarray(starts).tolist(),
         "tol": tol,
         "maxiter": maxiter,
+        "gradient": "exact (the model's loglik_grad)" if view.has_gradient
+        else "central finite differences",
+        "hessian": "central differences of the exact gradient" if view.has_gradient
+        else "second differences of the objective",
         **extra,
     }
 

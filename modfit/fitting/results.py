@@ -4,6 +4,12 @@
 results object: fitted values end in ``_`` (``params_``, ``bse_``,
 ``loglik_``, ``aic_``, ``bic_``, ``lme_``), ``summary()`` prints a table and
 ``to_csv`` / ``from_csv`` save and load it (CSV plus a JSON sidecar).
+
+Each fit also records how much work its optimiser did: per start, the
+likelihood values computed (``fev``: every parameter vector counts once,
+finite-difference points included) and the gradients (``gev``: exact passes
+or finite-difference gradients). The CSV holds the totals (``n_fev``,
+``n_gev``), the sidecar every start's counts, and ``summary()`` the means.
 """
 
 from __future__ import annotations
@@ -16,10 +22,12 @@ import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = ["SubjectFit", "FitResult"]
 
@@ -88,6 +96,10 @@ class SubjectFit:
         Estimate of the free parameters in the transformed space.
     cov_z : ndarray or None
         Laplace posterior covariance in the transformed space.
+    fev_per_start, gev_per_start : tuple of int
+        Likelihood values and gradients computed by each start's optimiser.
+    gradient : str
+        ``"exact"`` (the model's ``loglik_grad``) or ``"finite differences"``.
     """
 
     subject: str
@@ -116,6 +128,19 @@ class SubjectFit:
     bound_params: tuple[str, ...] = ()
     z: np.ndarray | None = field(default=None, repr=False)
     cov_z: np.ndarray | None = field(default=None, repr=False)
+    fev_per_start: tuple[int, ...] = ()
+    gev_per_start: tuple[int, ...] = ()
+    gradient: str = ""
+
+    @property
+    def n_fev(self) -> int:
+        """Likelihood values computed over all starts."""
+        return int(sum(self.fev_per_start))
+
+    @property
+    def n_gev(self) -> int:
+        """Gradients computed over all starts."""
+        return int(sum(self.gev_per_start))
 
     @property
     def ok(self) -> bool:
@@ -135,6 +160,9 @@ class SubjectFit:
         n_obs: int = 0,
         n_starts: int = 0,
         condition: str | None = None,
+        fev_per_start: Sequence[int] = (),
+        gev_per_start: Sequence[int] = (),
+        gradient: str = "",
     ) -> SubjectFit:
         """A SubjectFit that records a failure (every value NaN)."""
         nan = math.nan
@@ -144,10 +172,13 @@ class SubjectFit:
             loglik=nan, logpost=nan, n_obs=int(n_obs), k=len(free), aic=nan, bic=nan,
             lme=nan, converged=False, at_bound=False, n_starts=n_starts,
             error=message, condition=condition, message=message, free=tuple(free),
+            fev_per_start=tuple(int(v) for v in fev_per_start),
+            gev_per_start=tuple(int(v) for v in gev_per_start), gradient=gradient,
         )
 
 
 def _versions() -> dict[str, str]:
+    import pandas as pd
     import scipy
 
     import modfit
@@ -204,6 +235,14 @@ def _jsonable(obj: Any) -> Any:
     if obj is None or isinstance(obj, str | int | bool):
         return obj
     return str(obj)
+
+
+def _totals_as_counts(row: Any) -> dict[str, list[int]]:
+    out = {}
+    for key in ("fev", "gev"):
+        v = row.get(f"n_{key}", math.nan)
+        out[key] = [] if v is None or (isinstance(v, float) and math.isnan(v)) else [int(v)]
+    return out
 
 
 class FitResult:
@@ -283,6 +322,8 @@ class FitResult:
 
     # -- tables ---------------------------------------------------------------
     def _build(self) -> None:
+        import pandas as pd
+
         rows = []
         for f in self.fits:
             row: dict[str, Any] = {"subject": str(f.subject), "model": f.model}
@@ -294,14 +335,14 @@ class FitResult:
                 method=f.method, logpost=f.logpost, n_starts_at_best=f.n_starts_at_best,
                 optima_min=f.optima_range[0], optima_max=f.optima_range[1],
                 hessian_pd=bool(f.hessian_pd), bound_params=" ".join(f.bound_params),
-                condition=f.condition, error=f.error,
+                condition=f.condition, error=f.error, n_fev=f.n_fev, n_gev=f.n_gev,
             )
             rows.append(row)
         cols = (
             ["subject", "model", *self.names, *(f"se_{n}" for n in self.free)]
             + ["loglik", "n_obs", "k", "aic", "bic", "lme", "converged", "at_bound", "n_starts"]
             + ["method", "logpost", "n_starts_at_best", "optima_min", "optima_max",
-               "hessian_pd", "bound_params", "condition", "error"]
+               "hessian_pd", "bound_params", "condition", "error", "n_fev", "n_gev"]
         )
         self.subjects_ = pd.DataFrame(rows, columns=cols)
         ok = self.subjects_[self.subjects_["error"].isna()].set_index("subject")
@@ -400,6 +441,7 @@ class FitResult:
             f"sum loglik: {tot('loglik')}    sum AIC: {tot('aic')}    sum BIC: {tot('bic')}"
         )
         lines.append(f"sum LME: {tot('lme')}")
+        lines.extend(self._evaluations_lines())
         flagged = []
         for _, r in df.iterrows():
             why = []
@@ -421,6 +463,45 @@ class FitResult:
             lines.extend(flagged)
         lines.append("=" * width)
         return "\n".join(lines)
+
+    def evaluations(self) -> dict[str, Any]:
+        """The optimiser's work: gradient kind, totals, means per start and every start's counts.
+
+        Returns
+        -------
+        dict
+            ``gradient``, ``starts`` (run), ``total_fev``, ``total_gev``,
+            ``mean_fev_per_start``, ``mean_gev_per_start`` and ``per_fit``
+            (one entry per fit: ``subject``, ``condition``, ``fev``, ``gev``
+            lists over its starts).
+        """
+        fev = [v for f in self.fits for v in f.fev_per_start]
+        gev = [v for f in self.fits for v in f.gev_per_start]
+        kinds = sorted({f.gradient for f in self.fits if f.gradient})
+        return {
+            "gradient": ", ".join(kinds) if kinds else "",
+            "starts": len(fev),
+            "total_fev": int(sum(fev)),
+            "total_gev": int(sum(gev)),
+            "mean_fev_per_start": float(np.mean(fev)) if fev else math.nan,
+            "mean_gev_per_start": float(np.mean(gev)) if gev else math.nan,
+            "per_fit": [
+                {"subject": f.subject, "condition": f.condition,
+                 "fev": list(f.fev_per_start), "gev": list(f.gev_per_start)}
+                for f in self.fits
+            ],
+        }
+
+    def _evaluations_lines(self) -> list[str]:
+        ev = self.evaluations()
+        if not ev["starts"]:
+            return []
+        return [
+            f"evaluations ({ev['gradient'] or 'gradient unknown'} gradient): "
+            f"{ev['mean_fev_per_start']:.1f} likelihood values and "
+            f"{ev['mean_gev_per_start']:.1f} gradients per start; "
+            f"{ev['total_fev']} and {ev['total_gev']} over {ev['starts']} starts"
+        ]
 
     # -- files ----------------------------------------------------------------
     def to_csv(self, path: str | os.PathLike, sidecar: bool = True) -> Path:
@@ -446,6 +527,7 @@ class FitResult:
                 "free": list(self.free),
                 "settings": self.settings_,
                 "failed": self.failed_,
+                "evaluations": self.evaluations(),
                 "versions": _versions(),
                 "group": None
                 if self.group_ is None
@@ -465,6 +547,8 @@ class FitResult:
     @classmethod
     def from_csv(cls, path: str | os.PathLike) -> FitResult:
         """Read a result written by :meth:`to_csv` (the sidecar is used when present)."""
+        import pandas as pd
+
         path = Path(path)
         df = pd.read_csv(path, dtype={"subject": str, "condition": str, "error": str,
                                       "bound_params": str})
@@ -473,7 +557,7 @@ class FitResult:
         fixed_cols = {"subject", "model", "loglik", "n_obs", "k", "aic", "bic", "lme",
                       "converged", "at_bound", "n_starts", "method", "logpost",
                       "n_starts_at_best", "optima_min", "optima_max", "hessian_pd",
-                      "bound_params", "condition", "error"}
+                      "bound_params", "condition", "error", "n_fev", "n_gev"}
         if "names" in meta:
             names, free = meta["names"], meta["free"]
         else:
@@ -483,8 +567,12 @@ class FitResult:
         def s(v: Any) -> str | None:
             return None if v is None or (isinstance(v, float) and math.isnan(v)) else str(v)
 
+        ev = meta.get("evaluations") or {}
+        per_fit = ev.get("per_fit") or []
+        if len(per_fit) != len(df):  # no sidecar: the CSV's totals stand for the starts
+            per_fit = [_totals_as_counts(r) for _, r in df.iterrows()]
         fits = []
-        for _, r in df.iterrows():
+        for (_, r), counts in zip(df.iterrows(), per_fit, strict=True):
             bp = s(r.get("bound_params"))
             fits.append(
                 SubjectFit(
@@ -503,6 +591,8 @@ class FitResult:
                     hessian_pd=bool(r.get("hessian_pd", False)),
                     error=s(r.get("error")), condition=s(r.get("condition")),
                     free=tuple(free), bound_params=tuple(bp.split()) if bp else (),
+                    fev_per_start=tuple(counts["fev"]), gev_per_start=tuple(counts["gev"]),
+                    gradient=str(ev.get("gradient", "")),
                 )
             )
         group = None

@@ -1,17 +1,23 @@
 """Smooth bijections between a parameter's natural range and the real line.
 
-=================  =============================  ==========================
+=================  =============================  ==========================================
 bounds             natural from unbounded ``z``   ``log|dx/dz|``
-=================  =============================  ==========================
+=================  =============================  ==========================================
 ``[lo, hi]``       ``lo + (hi - lo) * expit(z)``  ``log(hi-lo) - softplus(z) - softplus(-z)``
 ``[lo, inf)``      ``lo + exp(z)``                ``z``
 ``(-inf, hi]``     ``hi - exp(z)``                ``z``
 ``(-inf, inf)``    ``z``                          ``0``
-=================  =============================  ==========================
+=================  =============================  ==========================================
 
 The Jacobian term turns a density on the natural scale into one on ``z``:
 ``log p_z(z) = log p_x(x(z)) + log|dx/dz|``. MAP fits and the Laplace
-approximation work in ``z``, so they add it.
+approximation work in ``z``, so they add it; its derivative
+(:meth:`Transform.dlog_jacobian_dz`) is ``1 - 2 expit(z)`` for two bounds, ``1``
+for one and ``0`` for none.
+
+The transform runs on every objective evaluation, so the parameters are
+sorted into their four kinds once, at construction, and each method touches
+only the columns of each kind.
 """
 
 from __future__ import annotations
@@ -19,11 +25,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from scipy import special
 
 __all__ = ["Transform"]
 
 _BOTH, _LOWER, _UPPER, _NONE = 0, 1, 2, 3
+
+
+def _expit(z: np.ndarray) -> np.ndarray:
+    with np.errstate(over="ignore"):
+        return 1.0 / (1.0 + np.exp(-z))
 
 
 class Transform:
@@ -48,9 +58,13 @@ class Transform:
         self.lower, self.upper = lo, hi
         flo, fhi = np.isfinite(lo), np.isfinite(hi)
         self.kind = np.where(flo & fhi, _BOTH, np.where(flo, _LOWER, np.where(fhi, _UPPER, _NONE)))
-        self._width = np.where(flo & fhi, hi - lo, 1.0)
-        self._lo0 = np.where(flo, lo, 0.0)
-        self._hi0 = np.where(fhi, hi, 0.0)
+        self._both = np.flatnonzero(self.kind == _BOTH)
+        self._low = np.flatnonzero(self.kind == _LOWER)
+        self._up = np.flatnonzero(self.kind == _UPPER)
+        self._one = np.flatnonzero((self.kind == _LOWER) | (self.kind == _UPPER))
+        self._both_lo, self._both_width = lo[self._both], (hi - lo)[self._both]
+        self._log_both_width = np.log(self._both_width)
+        self._low_lo, self._up_hi = lo[self._low], hi[self._up]
 
     @classmethod
     def for_params(cls, params) -> Transform:
@@ -66,18 +80,36 @@ class Transform:
         """The kind of each transform: ``logit``, ``log``, ``log(upper)`` or ``identity``."""
         return [["logit", "log", "log(upper)", "identity"][k] for k in self.kind]
 
-    def to_natural(self, z: np.ndarray) -> np.ndarray:
-        """Natural-scale values from unbounded ``z``."""
+    def natural_and_dx_dz(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Natural-scale values from unbounded ``z`` and ``dx/dz``, in one pass.
+
+        The values are clipped into the closed bounds (rounding can step
+        outside them); ``dx/dz`` is positive except for upper-only bounds.
+        """
         z = np.asarray(z, dtype=float)
-        with np.errstate(over="ignore"):
-            ez = np.exp(np.where(self.kind == _LOWER, z, 0.0) + np.where(self.kind == _UPPER, z, 0))
-            x = np.select(
-                [self.kind == _BOTH, self.kind == _LOWER, self.kind == _UPPER],
-                [self._lo0 + self._width * special.expit(z), self._lo0 + ez, self._hi0 - ez],
-                z,
+        x = z.copy()
+        d = np.ones_like(z)
+        if self._both.size:
+            s = _expit(z[..., self._both])
+            x[..., self._both] = np.minimum(
+                self._both_lo + self._both_width * s, self.upper[self._both]
             )
-        # keep x inside the closed bounds despite rounding
-        return np.clip(x, self.lower, self.upper)
+            d[..., self._both] = self._both_width * s * (1.0 - s)
+        if self._one.size:
+            with np.errstate(over="ignore"):
+                if self._low.size:
+                    e = np.exp(z[..., self._low])
+                    x[..., self._low] = self._low_lo + e
+                    d[..., self._low] = e
+                if self._up.size:
+                    e = np.exp(z[..., self._up])
+                    x[..., self._up] = self._up_hi - e
+                    d[..., self._up] = -e
+        return x, d
+
+    def to_natural(self, z: np.ndarray) -> np.ndarray:
+        """Natural-scale values from unbounded ``z`` (inside the closed bounds)."""
+        return self.natural_and_dx_dz(z)[0]
 
     def to_unbounded(self, x: np.ndarray, eps: float = 1e-12) -> np.ndarray:
         """Unbounded values from natural-scale ``x``.
@@ -87,39 +119,50 @@ class Transform:
         finite.
         """
         x = np.asarray(x, dtype=float)
-        scale_lo = np.where(self.kind == _BOTH, self._width, np.maximum(1.0, np.abs(self._lo0)))
-        scale_hi = np.where(self.kind == _BOTH, self._width, np.maximum(1.0, np.abs(self._hi0)))
-        x = np.clip(x, self.lower + eps * scale_lo, self.upper - eps * scale_hi)
+        z = x.copy()
         with np.errstate(divide="ignore", invalid="ignore"):
-            u = (x - self._lo0) / self._width
-            return np.select(
-                [self.kind == _BOTH, self.kind == _LOWER, self.kind == _UPPER],
-                [special.logit(u), np.log(x - self._lo0), np.log(self._hi0 - x)],
-                x,
-            )
+            if self._both.size:
+                margin = eps * self._both_width
+                u = np.clip(x[..., self._both], self._both_lo + margin,
+                            self.upper[self._both] - margin)
+                u = (u - self._both_lo) / self._both_width
+                z[..., self._both] = np.log(u) - np.log1p(-u)
+            if self._low.size:
+                margin = eps * np.maximum(1.0, np.abs(self._low_lo))
+                z[..., self._low] = np.log(np.maximum(x[..., self._low] - self._low_lo, margin))
+            if self._up.size:
+                margin = eps * np.maximum(1.0, np.abs(self._up_hi))
+                z[..., self._up] = np.log(np.maximum(self._up_hi - x[..., self._up], margin))
+        return z
 
     def dx_dz(self, z: np.ndarray) -> np.ndarray:
         """Elementwise derivative ``dx/dz`` (positive except for upper-only bounds)."""
-        z = np.asarray(z, dtype=float)
-        with np.errstate(over="ignore"):
-            s = special.expit(z)
-            return np.select(
-                [self.kind == _BOTH, self.kind == _LOWER, self.kind == _UPPER],
-                [self._width * s * (1.0 - s), np.exp(z), -np.exp(z)],
-                np.ones_like(z),
-            )
+        return self.natural_and_dx_dz(z)[1]
 
     def log_abs_dx_dz(self, z: np.ndarray) -> np.ndarray:
         """Elementwise ``log|dx/dz|``, computed stably."""
         z = np.asarray(z, dtype=float)
-        both = np.log(self._width) - np.logaddexp(0.0, z) - np.logaddexp(0.0, -z)
-        return np.select(
-            [self.kind == _BOTH, (self.kind == _LOWER) | (self.kind == _UPPER)],
-            [both, z],
-            np.zeros_like(z),
-        )
+        out = np.zeros_like(z)
+        if self._both.size:
+            zb = z[..., self._both]
+            out[..., self._both] = (
+                self._log_both_width - np.logaddexp(0.0, zb) - np.logaddexp(0.0, -zb)
+            )
+        if self._one.size:
+            out[..., self._one] = z[..., self._one]
+        return out
 
     def log_jacobian(self, z: np.ndarray) -> np.ndarray | float:
         """``sum_i log|dx_i/dz_i|`` over the last axis."""
         out = np.sum(self.log_abs_dx_dz(z), axis=-1)
         return float(out) if np.ndim(out) == 0 else out
+
+    def dlog_jacobian_dz(self, z: np.ndarray) -> np.ndarray:
+        """Elementwise derivative of ``log|dx_i/dz_i|`` with respect to ``z_i``."""
+        z = np.asarray(z, dtype=float)
+        out = np.zeros_like(z)
+        if self._both.size:
+            out[..., self._both] = 1.0 - 2.0 * _expit(z[..., self._both])
+        if self._one.size:
+            out[..., self._one] = 1.0
+        return out

@@ -1,7 +1,8 @@
 """Prior distributions, written as text (``"normal(0, 1)"``) and parsed into small objects.
 
 Each prior has ``logpdf(x)`` (natural scale, ``-inf`` outside its support),
-``sample(rng, size)`` and a ``str`` that parses back to an equal prior. The
+its derivative ``grad_logpdf(x)`` (for exact-gradient MAP fits), ``sample(rng,
+size)`` and a ``str`` that parses back to an equal prior. The
 same objects serve as the generating distributions of recovery studies.
 
 Examples
@@ -22,7 +23,6 @@ from dataclasses import dataclass, fields
 from typing import ClassVar
 
 import numpy as np
-from scipy import special, stats
 
 from modfit.errors import ModelSpecError
 
@@ -57,6 +57,30 @@ def _finish(out: np.ndarray, x) -> float | np.ndarray:
     return float(out) if np.ndim(x) == 0 else out
 
 
+def _xlogy(c: float, x: np.ndarray) -> np.ndarray:
+    """``c * log(x)``, zero when ``c == 0`` (also at ``x == 0``)."""
+    if c == 0:
+        return np.zeros_like(x)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return c * np.log(x)
+
+
+def _xlog1my(c: float, x: np.ndarray) -> np.ndarray:
+    """``c * log(1 - x)``, zero when ``c == 0``."""
+    if c == 0:
+        return np.zeros_like(x)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return c * np.log1p(-x)
+
+
+def _c_over(c: float, x: np.ndarray) -> np.ndarray:
+    """``c / x``, zero when ``c == 0``: the derivative of :func:`_xlogy`."""
+    if c == 0:
+        return np.zeros_like(x)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return c / x
+
+
 @dataclass(frozen=True)
 class Prior:
     """Base class: a univariate distribution on the natural scale."""
@@ -75,6 +99,10 @@ class Prior:
 
     def logpdf(self, x) -> float | np.ndarray:
         """Log density at ``x`` (scalar or array); ``-inf`` outside the support."""
+        raise NotImplementedError
+
+    def grad_logpdf(self, x) -> float | np.ndarray:
+        """Derivative of :meth:`logpdf` with respect to ``x`` (inside the support)."""
         raise NotImplementedError
 
     def sample(self, rng: np.random.Generator, size=None) -> float | np.ndarray:
@@ -116,6 +144,10 @@ class Normal(Prior):
         z = (x - self.mu) / self.sigma
         return _finish(-0.5 * z * z - math.log(self.sigma) - _LOG_SQRT_2PI, x)
 
+    def grad_logpdf(self, x):
+        x = np.asarray(x, dtype=float)
+        return _finish(-(x - self.mu) / self.sigma**2, x)
+
     def sample(self, rng, size=None):
         return rng.normal(self.mu, self.sigma, size)
 
@@ -137,14 +169,15 @@ class Beta(Prior):
 
     def logpdf(self, x):
         x = np.asarray(x, dtype=float)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            out = (
-                special.xlogy(self.a - 1, x)
-                + special.xlog1py(self.b - 1, -x)
-                - special.betaln(self.a, self.b)
-            )
+        log_beta = math.lgamma(self.a) + math.lgamma(self.b) - math.lgamma(self.a + self.b)
+        with np.errstate(invalid="ignore"):
+            out = _xlogy(self.a - 1, x) + _xlog1my(self.b - 1, x) - log_beta
         out = np.where((x >= 0) & (x <= 1), out, -np.inf)
         return _finish(np.where(np.isnan(out), -np.inf, out), x)
+
+    def grad_logpdf(self, x):
+        x = np.asarray(x, dtype=float)
+        return _finish(_c_over(self.a - 1, x) - _c_over(self.b - 1, 1.0 - x), x)
 
     def sample(self, rng, size=None):
         return rng.beta(self.a, self.b, size)
@@ -167,15 +200,19 @@ class Gamma(Prior):
 
     def logpdf(self, x):
         x = np.asarray(x, dtype=float)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(invalid="ignore"):
             out = (
-                special.xlogy(self.shape - 1, x)
+                _xlogy(self.shape - 1, x)
                 - x / self.scale
-                - special.gammaln(self.shape)
+                - math.lgamma(self.shape)
                 - self.shape * math.log(self.scale)
             )
         out = np.where(x >= 0, out, -np.inf)
         return _finish(np.where(np.isnan(out), -np.inf, out), x)
+
+    def grad_logpdf(self, x):
+        x = np.asarray(x, dtype=float)
+        return _finish(_c_over(self.shape - 1, x) - 1.0 / self.scale, x)
 
     def sample(self, rng, size=None):
         return rng.gamma(self.shape, self.scale, size)
@@ -205,6 +242,12 @@ class LogNormal(Prior):
             out = -0.5 * z * z - lx - math.log(self.sigma) - _LOG_SQRT_2PI
         return _finish(np.where(x > 0, out, -np.inf), x)
 
+    def grad_logpdf(self, x):
+        x = np.asarray(x, dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = (np.log(x) - self.mu) / self.sigma
+            return _finish(-(z / self.sigma + 1.0) / x, x)
+
     def sample(self, rng, size=None):
         return rng.lognormal(self.mu, self.sigma, size)
 
@@ -230,6 +273,10 @@ class Uniform(Prior):
         inside = (x >= self.lo) & (x <= self.hi)
         return _finish(np.where(inside, -math.log(self.hi - self.lo), -np.inf), x)
 
+    def grad_logpdf(self, x):
+        x = np.asarray(x, dtype=float)
+        return _finish(np.zeros_like(x), x)
+
     def sample(self, rng, size=None):
         return rng.uniform(self.lo, self.hi, size)
 
@@ -253,6 +300,10 @@ class HalfNormal(Prior):
         z = x / self.sigma
         out = -0.5 * z * z - math.log(self.sigma) - _LOG_SQRT_2PI + math.log(2.0)
         return _finish(np.where(x >= 0, out, -np.inf), x)
+
+    def grad_logpdf(self, x):
+        x = np.asarray(x, dtype=float)
+        return _finish(-x / self.sigma**2, x)
 
     def sample(self, rng, size=None):
         return np.abs(rng.normal(0.0, self.sigma, size))
@@ -280,6 +331,8 @@ class TruncNormal(Prior):
         return ((self.lo - self.mu) / self.sigma, (self.hi - self.mu) / self.sigma)
 
     def _log_mass(self) -> float:
+        from scipy import special
+
         a, b = self._ab()
         # log(Phi(b) - Phi(a)), stable in both tails
         if a > 0:
@@ -299,7 +352,13 @@ class TruncNormal(Prior):
         out = -0.5 * z * z - math.log(self.sigma) - _LOG_SQRT_2PI - self._log_mass()
         return _finish(np.where((x >= self.lo) & (x <= self.hi), out, -np.inf), x)
 
+    def grad_logpdf(self, x):
+        x = np.asarray(x, dtype=float)
+        return _finish(-(x - self.mu) / self.sigma**2, x)
+
     def sample(self, rng, size=None):
+        from scipy import stats
+
         a, b = self._ab()
         return stats.truncnorm.rvs(a, b, loc=self.mu, scale=self.sigma, size=size,
                                    random_state=rng)

@@ -263,7 +263,10 @@ class FreeParams:
     def full(self, x: np.ndarray) -> np.ndarray:
         """Full natural-scale vector(s) from free values ``x`` (shape ``(k,)`` or ``(K, k)``)."""
         x = np.asarray(x, dtype=float)
-        out = np.broadcast_to(self.base, x.shape[:-1] + self.base.shape).copy()
+        if x.ndim == 1:
+            out = self.base.copy()
+        else:
+            out = np.broadcast_to(self.base, x.shape[:-1] + self.base.shape).copy()
         out[..., self.index] = x
         return out
 
@@ -286,13 +289,20 @@ class FreeParams:
         Raises
         ------
         ModelSpecError
-            When the model has no exact gradient.
+            When the model has no exact gradient, or its gradient does not
+            have one entry per free parameter.
         """
         if self.spec.loglik_grad is None:
             raise ModelSpecError(f"model {self.spec.name!r} has no exact gradient")
         v, g = self.spec.loglik_grad(self.full(x), data, self.index)
         v = float(v)
-        return (-np.inf if np.isnan(v) else v), np.asarray(g, dtype=float).reshape(-1)
+        g = np.asarray(g, dtype=float)
+        if g.shape != (self.k,):
+            raise ModelSpecError(
+                f"model {self.spec.name!r}: loglik_grad returned a gradient of shape "
+                f"{g.shape} for {self.k} free parameter(s) {list(self.free)}"
+            )
+        return (-np.inf if np.isnan(v) else v), g
 
     def loglik_batch(self, X: np.ndarray, data: Any) -> np.ndarray:
         """Log-likelihoods at the rows of ``X`` (shape ``(K, k)``); NaN becomes ``-inf``.
