@@ -9,12 +9,51 @@ The main entry points::
 
 ``modfit.fit`` is the function :func:`modfit.fit.fit` (the module of the same
 name stays importable as ``from modfit.fit import ...``).
+
+The entry points are imported on first use, so ``import modfit`` (and the
+``modfit`` command's ``--help``) does not load numba, scipy or pandas.
 """
+
+from __future__ import annotations
+
+import importlib
+import sys
+import types
+from typing import Any
 
 __version__ = "0.1.0"
 
-from modfit.fit import fit  # noqa: E402  (binds the function over the submodule)
-from modfit.formats import read_log, write_log  # noqa: E402
-from modfit.simulate import simulate_log  # noqa: E402
+_ENTRY_POINTS = {
+    "fit": "modfit.fit",
+    "read_log": "modfit.formats",
+    "write_log": "modfit.formats",
+    "simulate_log": "modfit.simulate",
+}
 
 __all__ = ["__version__", "fit", "read_log", "simulate_log", "write_log"]
+
+
+class _Package(types.ModuleType):
+    """``modfit`` itself: keeps ``modfit.fit`` the function once the submodule loads.
+
+    Importing a submodule sets it as an attribute of its package, which
+    would replace the function ``fit`` by the module ``modfit.fit``.
+    """
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name == "fit" and isinstance(value, types.ModuleType):
+            value = value.fit
+        super().__setattr__(name, value)
+
+    def __getattr__(self, name: str) -> Any:
+        if name not in _ENTRY_POINTS:
+            raise AttributeError(f"module 'modfit' has no attribute {name!r}")
+        value = getattr(importlib.import_module(_ENTRY_POINTS[name]), name)
+        super().__setattr__(name, value)
+        return value
+
+    def __dir__(self) -> list[str]:
+        return sorted(set(super().__dir__()) | set(_ENTRY_POINTS))
+
+
+sys.modules[__name__].__class__ = _Package

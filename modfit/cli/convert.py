@@ -7,11 +7,14 @@ from pathlib import Path
 
 from modfit.errors import UserError
 
+#: The names of ``modfit.formats.detect.READ_FORMATS``, repeated here so that
+#: building the parser does not import the readers (and pandas); a test keeps
+#: the two equal.
+READ_FORMAT_NAMES = ("bimanual-csv", "csv", "mcap", "walkway-vr")
+
 
 def register(subparsers) -> None:
     """Add the ``convert`` sub-command."""
-    from modfit.formats.detect import READ_FORMATS
-
     p = subparsers.add_parser(
         "convert",
         help="convert a behaviour log to canonical CSV or MCAP",
@@ -26,7 +29,7 @@ def register(subparsers) -> None:
     p.add_argument(
         "--from",
         dest="from_format",
-        choices=sorted(READ_FORMATS),
+        choices=READ_FORMAT_NAMES,
         default=None,
         help="input format (default: detected from the content)",
     )

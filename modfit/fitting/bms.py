@@ -11,12 +11,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
-from scipy import special
 
 from modfit.errors import ModelSpecError
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = ["BMSResult", "bms", "exceedance"]
 
@@ -60,6 +62,8 @@ class BMSResult:
 
     def to_frame(self) -> pd.DataFrame:
         """One row per model: ``alpha, exp_r, xp, pxp`` (``bor`` in ``attrs``)."""
+        import pandas as pd
+
         df = pd.DataFrame(
             {"alpha": self.alpha, "exp_r": self.exp_r, "xp": self.xp, "pxp": self.pxp},
             index=pd.Index(self.models, name="model"),
@@ -81,6 +85,8 @@ def exceedance(
     if K == 1:
         return np.ones(1)
     if K == 2:
+        from scipy import special
+
         x1 = special.betainc(alpha[1], alpha[0], 0.5)  # P(r_1 > 0.5)
         return np.array([x1, 1.0 - x1])
     rng = np.random.default_rng(seed)
@@ -97,6 +103,8 @@ def exceedance(
 
 def _free_energy(L: np.ndarray, alpha: np.ndarray, g: np.ndarray, alpha0: np.ndarray) -> float:
     """F1 of Rigoux et al. (2014), eq. A.20 (as VBA_groupBMC / spm_BMS)."""
+    from scipy import special
+
     elogr = special.digamma(alpha) - special.digamma(alpha.sum())
     sqf = special.gammaln(alpha).sum() - special.gammaln(alpha.sum()) - ((alpha - 1) * elogr).sum()
     sqm = -float(np.sum(special.xlogy(g, g)))
@@ -108,6 +116,8 @@ def _free_energy(L: np.ndarray, alpha: np.ndarray, g: np.ndarray, alpha0: np.nda
 
 def _free_energy_null(L: np.ndarray) -> float:
     """F0: log evidence of equal model frequencies (eq. A.17), exact."""
+    from scipy import special
+
     K = L.shape[1]
     return float(np.sum(special.logsumexp(L, axis=1) - np.log(K)))
 
@@ -152,6 +162,9 @@ def bms(
         For a matrix that is not 2-D, has fewer than 2 models, or holds a
         non-finite value.
     """
+    import pandas as pd
+    from scipy import special
+
     if isinstance(lme, pd.DataFrame):
         if models is None:
             models = [str(c) for c in lme.columns]

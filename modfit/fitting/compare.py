@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from modfit.errors import ModelSpecError
 from modfit.fitting.bms import bms
 from modfit.fitting.results import FitResult
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = ["compare"]
 
@@ -18,6 +21,8 @@ _NEEDED = ("subject", "loglik", "aic", "bic", "lme")
 
 
 def _as_frame(r: FitResult | pd.DataFrame, i: int, name: str | None) -> tuple[str, pd.DataFrame]:
+    import pandas as pd
+
     if isinstance(r, FitResult):
         df = r.subjects_
         df = df[df["error"].isna()]
@@ -142,6 +147,8 @@ def compare(
             "best_lme": int(np.sum(np.nanargmax(np.where(np.isnan(lme), -np.inf, lme), axis=1)
                                    == j)),
         })
+    import pandas as pd
+
     out = pd.DataFrame(rows).set_index("model")
     out.attrs.update(bor=res.bor, alpha=res.alpha.tolist(), evidence=evidence,
                      subjects=keep, dropped=dropped)
