@@ -55,6 +55,18 @@ def test_transform_by_hand():
                                [0.0, 1.0, 1.0, 0.0])
 
 
+def test_one_point_and_batch_transforms_agree():
+    t = Transform([0.0, 1e-3, -math.inf, -math.inf], [1.0, 100.0, 2.0, math.inf])
+    points = list(np.random.default_rng(0).normal(0.0, 20.0, (100, 4)))
+    points += [np.full(4, 800.0), np.full(4, -800.0), np.full(4, math.nan), np.full(4, 40.0)]
+    for z in points:
+        x, d = t.natural_and_dx_dz(z)
+        X, D = t.natural_and_dx_dz(z[None, :])
+        np.testing.assert_allclose(x, X[0], rtol=1e-14)
+        np.testing.assert_allclose(d, D[0], rtol=1e-12, atol=1e-300)
+        assert np.all((x >= t.lower) & (x <= t.upper) | np.isnan(x))
+
+
 def test_log_jacobian_derivative_matches_differences():
     t = Transform([0.0, 1e-3, -math.inf, -math.inf], [1.0, 100.0, 2.0, math.inf])
     z = np.array([0.7, -1.2, 0.4, 3.0])

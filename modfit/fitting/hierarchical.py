@@ -29,6 +29,7 @@ from modfit.fitting.optimize import (
     ConvergenceWarning,
     _warn,
     child_seeds,
+    one_blas_thread,
     run_starts,
     settings_dict,
 )
@@ -164,6 +165,7 @@ def fit_hierarchical(
 
         bar = tqdm(total=max_iter, desc=f"EM {spec.name}", unit="iter")
     n_iter = 0
+    blas = one_blas_thread()
     try:
         for it in range(max_iter):
             n_iter = it + 1
@@ -202,6 +204,7 @@ def fit_hierarchical(
                 Sigma = (V * np.maximum(w, min_var)) @ V.T
             z_prev = [f.z if f.error is None else None for f in fits]
     finally:
+        blas.restore_original_limits()
         if bar is not None:
             bar.close()
     import pandas as pd

@@ -169,7 +169,7 @@ class Problem:
     def logpost(self, z: np.ndarray) -> float:
         """Objective at one point; ``-inf`` where impossible."""
         z = np.asarray(z, dtype=float)
-        if not np.all(np.isfinite(z)):
+        if not np.isfinite(z).all():
             return -math.inf
         self.n_fev += 1
         with np.errstate(all="ignore"):
@@ -193,7 +193,7 @@ class Problem:
         """
         z = np.asarray(z, dtype=float)
         k = z.shape[0]
-        if not np.all(np.isfinite(z)):
+        if not np.isfinite(z).all():
             return -math.inf, np.zeros(k)
         if not self.exact_gradient:
             return self._fd_logpost_and_grad(z)
@@ -212,7 +212,7 @@ class Problem:
                 grad = grad + pg
         if not math.isfinite(value):
             return -math.inf, np.zeros(k)
-        if not np.all(np.isfinite(grad)):
+        if not np.isfinite(grad).all():
             self.n_bad_grad += 1
             self.last_bad_grad = z.copy()
             fd_value, fd_grad = self._fd_logpost_and_grad(z)

@@ -46,6 +46,18 @@ class ConvergenceWarning(UserWarning):
     """The optimiser did not report success (statsmodels' warning of the same name)."""
 
 
+def one_blas_thread():
+    """Context: BLAS on one thread while fitting.
+
+    L-BFGS-B's matrix products are tiny; on several OpenBLAS threads they
+    wait for the other cores, which made the optimiser's own step cost
+    milliseconds on a busy machine (7x the whole fit's time).
+    """
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def _describe(problem: Problem, z: np.ndarray) -> str:
     with np.errstate(all="ignore"):
         x = problem.transform.to_natural(z)
@@ -232,8 +244,9 @@ def fit_subject(
         When the best start's optimiser did not report success.
     """
     method, view, transform, plist = _prepare(spec, free, fixed, priors, method)
-    fit = _fit_core((subject, data, seed), view=view, transform=transform, plist=plist,
-                    method=method, starts=starts, tol=tol, maxiter=maxiter)
+    with one_blas_thread():
+        fit = _fit_core((subject, data, seed), view=view, transform=transform, plist=plist,
+                        method=method, starts=starts, tol=tol, maxiter=maxiter)
     _warn([fit])
     return fit
 
@@ -347,7 +360,8 @@ def fit_subjects(
     fn = functools.partial(_fit_core, view=view, transform=transform, plist=plist,
                            method=method, starts=starts, tol=tol, maxiter=maxiter,
                            condition=condition)
-    fits = list(_progress(map_fn(fn, items), len(items), progress, f"fit {spec.name}"))
+    with one_blas_thread():
+        fits = list(_progress(map_fn(fn, items), len(items), progress, f"fit {spec.name}"))
     _warn(fits)
     settings = settings_dict(spec, view, plist, method, seed, starts, tol, maxiter)
     return FitResult(fits, model=spec.name, method=method, names=spec.names,

@@ -17,11 +17,14 @@ for one and ``0`` for none.
 
 The transform runs on every objective evaluation, so the parameters are
 sorted into their four kinds once, at construction, and each method touches
-only the columns of each kind.
+only the columns of each kind; one point (the optimiser's case) is
+transformed element by element in plain floats, a batch with numpy (the
+tests check that the two agree).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -31,9 +34,21 @@ __all__ = ["Transform"]
 _BOTH, _LOWER, _UPPER, _NONE = 0, 1, 2, 3
 
 
+_EXP_MAX = 709.0  # math.exp overflows above ~709.78
+
+
 def _expit(z: np.ndarray) -> np.ndarray:
     with np.errstate(over="ignore"):
         return 1.0 / (1.0 + np.exp(-z))
+
+
+def _expit_scalar(z: float) -> float:
+    e = math.exp(-abs(z)) if z == z else math.nan
+    return 1.0 / (1.0 + e) if z >= 0 else e / (1.0 + e)
+
+
+def _exp_scalar(z: float) -> float:
+    return math.inf if z >= _EXP_MAX else math.exp(z)
 
 
 class Transform:
@@ -65,6 +80,8 @@ class Transform:
         self._both_lo, self._both_width = lo[self._both], (hi - lo)[self._both]
         self._log_both_width = np.log(self._both_width)
         self._low_lo, self._up_hi = lo[self._low], hi[self._up]
+        self._plan = [(int(i), int(self.kind[i]), float(lo[i]), float(hi[i]))
+                      for i in np.flatnonzero(self.kind != _NONE)]
 
     @classmethod
     def for_params(cls, params) -> Transform:
@@ -87,6 +104,8 @@ class Transform:
         outside them); ``dx/dz`` is positive except for upper-only bounds.
         """
         z = np.asarray(z, dtype=float)
+        if z.ndim == 1:
+            return self._one_point(z)
         x = z.copy()
         d = np.ones_like(z)
         if self._both.size:
@@ -106,6 +125,18 @@ class Transform:
                     x[..., self._up] = self._up_hi - e
                     d[..., self._up] = -e
         return x, d
+
+    def _one_point(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x = z.tolist()
+        d = [1.0] * len(x)
+        for i, kind, lo, hi in self._plan:
+            if kind == _BOTH:
+                s = _expit_scalar(x[i])
+                x[i], d[i] = min(lo + (hi - lo) * s, hi), (hi - lo) * s * (1.0 - s)
+            else:
+                e = _exp_scalar(x[i])
+                x[i], d[i] = (lo + e, e) if kind == _LOWER else (hi - e, -e)
+        return np.array(x), np.array(d)
 
     def to_natural(self, z: np.ndarray) -> np.ndarray:
         """Natural-scale values from unbounded ``z`` (inside the closed bounds)."""
