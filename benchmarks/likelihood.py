@@ -1,119 +1,278 @@
-"""Speed of the likelihood kernels against their plain-Python references, in one run.
+"""Speed of the likelihood and of the whole fit job, measured in one run.
 
-Prints nanoseconds per step of each compiled kernel, the reference's, and the
-ratio; then the whole job of fitting a 50-subject, 300-trial bimanual log with
-5 starts each, on 1 and 2 processes. Run: ``python benchmarks/likelihood.py``
-(``--quick`` for fewer repetitions).
+Prints
+
+1. ns/step of each model's log-likelihood alone and with its exact gradient
+   (the models' own ``spec.loglik`` / ``spec.loglik_grad``), against the plain
+   Python reference, for the bandit, the bimanual models and the walkway expert;
+2. optimiser evaluations per start on a simulated bandit data set (45 subjects
+   x 200 trials in 20 blocks of 10, two arms, rewards in {-1, 0, 1, 2}, values
+   reset each block), with the exact gradient and with finite differences;
+3. the whole process ``python -m modfit fit data.csv --task bandit --columns ...
+   --starts 5`` on that data set: the first run with an empty numba cache
+   (compiles) and later runs (cached kernels);
+4. import times: ``modfit --help`` as a process, and importing the fit path.
+
+Run from the root of a checkout: ``python -m benchmarks.likelihood``
+(``--quick`` for fewer repetitions); that measures the checkout's modfit,
+whose path the first line prints. Every figure comes from this one run; the targets are
+issue 8's (kernel <= 15 ns/step alone, <= 40 ns/step with two gradients; the
+job <= 1.5 s, goal 0.9 s; imports <= 0.5 s).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import functools
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from modfit.fit import fit
-from modfit.kernels.reference import expert as expert_reference
-from modfit.kernels.reference.agent import reference_loglik
-from modfit.models.registry import get_model
-from modfit.simulate import simulate_log
-
-VR = Path(__file__).resolve().parents[2] / "shared" / "data" / "walkway-vr"
+ROOT = Path(__file__).resolve().parents[1]
+VR = ROOT.parent / "shared" / "data" / "walkway-vr"
+COLUMNS = "subject=subject,episode=block,choice=choice,reward=reward"
 
 
+# -- the simulated bandit data set ------------------------------------------------
+def write_bandit_csv(path: Path, n_subjects: int = 45, n_blocks: int = 20, block_len: int = 10,
+                     seed: int = 8) -> None:
+    """Two-armed bandit choices of delta-rule learners, rewards in {-1, 0, 1, 2}."""
+    rng = np.random.default_rng(seed)
+    rewards = np.array([-1.0, 0.0, 1.0, 2.0])
+    rows = []
+    for s in range(n_subjects):
+        alpha, tau = rng.uniform(0.15, 0.6), rng.uniform(0.3, 1.5)
+        for b in range(n_blocks):
+            good = rng.integers(2)
+            probs = np.where(np.arange(2)[:, None] == good, [0.1, 0.2, 0.3, 0.4],
+                             [0.4, 0.3, 0.2, 0.1])
+            Q = np.zeros(2)
+            for _ in range(block_len):
+                v = Q / tau
+                p = np.exp(v - v.max())
+                a = int(rng.random() < p[1] / p.sum())
+                r = rng.choice(rewards, p=probs[a])
+                Q[a] += alpha * (r - Q[a])
+                rows.append((s, b, a, r))
+    table = np.array(rows)
+    np.savetxt(path, table, fmt=["s%d", "%d", "%d", "%d"], delimiter=",",
+               header="subject,block,choice,reward", comments="")
+
+
+# -- 1. kernels ----------------------------------------------------------------------
 def per_call(fn, min_time: float) -> float:
+    """CPU seconds per call (CPU time: other work on the machine does not inflate it)."""
     fn()  # compile / warm up
-    n, t0 = 0, time.perf_counter()
+    n, t0 = 0, time.process_time()
     while True:
         fn()
         n += 1
-        elapsed = time.perf_counter() - t0
+        elapsed = time.process_time() - t0
         if elapsed >= min_time:
             return elapsed / n
 
 
-def learner_case(task, model_name, settings=None, n_episodes=None, params=None):
-    log = simulate_log(task, model_name, n_subjects=1, seed=1, n_episodes=n_episodes,
-                       task_settings=settings, params=params)
+def learner_case(model_name, log):
+    from modfit.kernels.reference.agent import reference_loglik
+    from modfit.models.registry import get_model
+
     m = get_model(model_name)
     data = m.prepare(log, log.subjects[0])
     spec = m.spec(log.meta)
     theta = spec.defaults
+    which = np.array([spec.index(n) for n in m.default_free_for(log.meta)], dtype=np.int64)
     cfg = m.config(dict(zip(spec.names, theta, strict=True)))
     mods = m.make_adapter().agent_modules(log.meta.modules, log.meta.shared_actions)[0]
     n_states = [x.n_states for x in mods]
     n_actions = [x.n_actions for x in mods]
 
-    def fast():
-        spec.loglik(theta, data)
-
-    def slow():
+    def reference():
         reference_loglik(cfg, n_states, n_actions, data.shared, data.replay)
 
-    return data.n_obs, fast, slow
+    return spec, theta, which, data, reference
 
 
-def expert_case(log_path):
+def expert_case(path):
     from modfit.formats.walkway_vr import read_walkway_vr
+    from modfit.kernels.reference import expert as expert_reference
+    from modfit.models.registry import get_model
 
-    log = read_walkway_vr(log_path)
+    log = read_walkway_vr(path)
     m = get_model("walkway-expert")
     spec = m.spec(log.meta)
     data = m.prepare(log, log.subjects[0])
     theta = spec.defaults
+    which = np.array([spec.index(n) for n in m.default_free_for(log.meta)], dtype=np.int64)
     M = len(data.modules)
     w, g, kappa = theta[:M], theta[M:2 * M], theta[2 * M]
     sign = np.array([-1.0 if n == "obstacle" else 1.0 for n in data.modules])
 
-    def fast():
-        spec.loglik(theta, data)
-
-    def slow():
+    def reference():
         expert_reference.step_logp(w, g, sign, kappa, data.D, data.active, data.turns,
                                    data.actions)
 
-    return data.n_obs, fast, slow
+    return spec, theta, which, data, reference
+
+
+def kernel_table(bandit_log, t_min: float) -> None:
+    from modfit.simulate import simulate_log
+
+    cases = {"bandit (200 trials, 20 blocks)": learner_case("bandit", bandit_log)}
+    for model in ("bimanual-decomposed", "bimanual-joint", "bimanual-credit"):
+        settings = {"feedback": "summed"} if model == "bimanual-credit" else None
+        log = simulate_log("bimanual", model, n_subjects=1, seed=1, task_settings=settings)
+        cases[f"{model} (300 trials)"] = learner_case(model, log)
+    if VR.exists():
+        cases["walkway-expert (VR subject 31)"] = expert_case(VR / "subj31")
+    else:
+        print(f"(no walkway VR data at {VR}: expert case skipped)")
+    print("1. log-likelihood through the model's spec functions, CPU ns per step (targets: "
+          "value <= 15, value + 2 gradients <= 40)")
+    print(f"{'model':34s} {'steps':>6s} {'free':>4s} {'value':>8s} {'value+grad':>11s} "
+          f"{'reference':>10s} {'ref/value':>9s}")
+    for name, (spec, theta, which, data, reference) in cases.items():
+        steps = spec.n_obs(data)
+        t_value = per_call(functools.partial(spec.loglik, theta, data), t_min) / steps * 1e9
+        if spec.loglik_grad is not None:
+            value_and_grad = functools.partial(spec.loglik_grad, theta, data, which)
+            t_grad = per_call(value_and_grad, t_min) / steps * 1e9
+            grad_text = f"{t_grad:11.1f}"
+        else:
+            grad_text = f"{'n/a':>11s}"
+        t_ref = per_call(reference, t_min / 4) / steps * 1e9
+        print(f"{name:34s} {steps:6d} {len(which):4d} {t_value:8.1f} {grad_text} "
+              f"{t_ref:10.0f} {t_ref / t_value:8.0f}x")
+
+
+# -- 2. evaluations per start -----------------------------------------------------------
+def evaluations_table(bandit_log) -> None:
+    from modfit.fit import prepare_datasets
+    from modfit.fitting.optimize import fit_subjects
+    from modfit.models.registry import get_model
+
+    m = get_model("bandit")
+    spec = m.spec(bandit_log.meta)
+    datasets, _, _ = prepare_datasets(m, bandit_log)
+    free = m.default_free_for(bandit_log.meta)
+    variants = {"finite differences": dataclasses.replace(spec, loglik_grad=None)}
+    if spec.loglik_grad is not None:
+        variants = {"exact gradient": spec, **variants}
+    else:
+        print("   (the bandit model has no loglik_grad yet: finite differences only)")
+    print(f"\n2. optimiser work per start, bandit, {len(datasets)} subjects x 5 starts, in process")
+    print(f"{'gradient':20s} {'values/start':>13s} {'gradients/start':>16s} {'sum loglik':>12s} "
+          f"{'fit CPU s':>11s}")
+    for label, s in variants.items():
+        t0 = time.process_time()
+        r = fit_subjects(s, datasets, free=free, starts=5, progress=False)
+        elapsed = time.process_time() - t0
+        ev = r.evaluations()
+        print(f"{label:20s} {ev['mean_fev_per_start']:13.1f} {ev['mean_gev_per_start']:16.1f} "
+              f"{r.loglik_.sum():12.3f} {elapsed:11.2f}")
+
+
+# -- 3. the whole process ---------------------------------------------------------------
+def child_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def run_job(csv: Path, out: Path, env: dict) -> tuple[float, float]:
+    """Wall and CPU seconds of one ``modfit fit`` process."""
+    cmd = [sys.executable, "-m", "modfit", "fit", str(csv), "--task", "bandit", "--columns",
+           COLUMNS, "--starts", "5", "--out", str(out), "--force", "--no-progress"]
+    cpu0, t0 = child_cpu(), time.perf_counter()
+    subprocess.run(cmd, cwd=ROOT, env=env, check=True, capture_output=True)
+    return time.perf_counter() - t0, child_cpu() - cpu0
+
+
+def process_table(csv: Path, tmp: Path, repeats: int) -> None:
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp / "numba-cache"))
+    first, first_cpu = run_job(csv, tmp / "fits.csv", env)
+    warm = [run_job(csv, tmp / "fits.csv", env) for _ in range(repeats)]
+    walls, cpus = [w for w, _ in warm], [c for _, c in warm]
+    median, cpu = statistics.median(walls), statistics.median(cpus)
+    print("\n3. whole process: python -m modfit fit data.csv --task bandit --columns ... "
+          "--starts 5 (45 x 200)")
+    print(f"   first run, empty numba cache: {first:6.2f} s wall, {first_cpu:6.2f} s CPU "
+          f"(compiling: ~{first_cpu - cpu:.2f} s CPU)")
+    print(f"   cached kernels, {repeats} runs:    median {median:6.2f} s wall, {cpu:6.2f} s CPU "
+          f"(best wall {min(walls):.2f} s)")
+    print(f"   target 1.5 s, goal 0.9 s: {'met' if median <= 1.5 else 'NOT met'} by the wall "
+          f"time, {'met' if cpu <= 1.5 else 'NOT met'} by the CPU time (the CPU time is what "
+          "other work on the machine does not inflate)")
+
+
+# -- 4. imports ----------------------------------------------------------------------------
+def wall(cmd: list[str], repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True)
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def import_seconds(module: str, repeats: int) -> tuple[float, float]:
+    """Best wall and CPU seconds of ``import module`` in a fresh interpreter."""
+    code = ("import time; t, c = time.perf_counter(), time.process_time(); "
+            f"import {module}; print(time.perf_counter() - t, time.process_time() - c)")
+    runs = [subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True,
+                           capture_output=True, text=True).stdout.split()
+            for _ in range(repeats)]
+    return min(float(w) for w, _ in runs), min(float(c) for _, c in runs)
+
+
+def import_table(repeats: int) -> None:
+    bare = wall([sys.executable, "-c", "pass"], repeats)
+    cpu0 = child_cpu()
+    helps = wall([sys.executable, "-m", "modfit", "--help"], repeats)
+    helps_cpu = (child_cpu() - cpu0) / repeats
+    probe = ("import contextlib, io, sys\nfrom modfit.cli.main import main\n"
+             "with contextlib.redirect_stdout(io.StringIO()):\n"
+             "    try:\n        main(['--help'])\n    except SystemExit:\n        pass\n"
+             "print(' '.join(m for m in ('numba', 'scipy', 'pandas') if m in sys.modules))")
+    heavy = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, check=True,
+                           capture_output=True, text=True).stdout.strip()
+    print(f"\n4. imports (best of {repeats}; target <= 0.5 s)")
+    print(f"   python -m modfit --help, whole process: {helps:.3f} s wall, {helps_cpu:.3f} s CPU "
+          f"(bare interpreter {bare:.3f} s); loads {heavy or 'no numba, scipy or pandas'}")
+    print(f"   {'import':32s} {'wall s':>7s} {'CPU s':>7s}")
+    for module in ("numpy", "scipy.optimize", "pandas", "numba", "modfit.fitting.optimize",
+                   "modfit.fit"):
+        w, c = import_seconds(module, repeats)
+        print(f"   {module:32s} {w:7.3f} {c:7.3f}")
+    print("   (modfit.fit loads scipy.optimize, pandas, and with the model registry numba)")
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true")
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repetitions")
     args = ap.parse_args()
-    t_min = 0.2 if args.quick else 1.0
-    cases = {
-        "bimanual-decomposed (300 trials)": learner_case("bimanual", "bimanual-decomposed"),
-        "bimanual-joint (300 trials)": learner_case("bimanual", "bimanual-joint"),
-        "bimanual-credit (300 trials)": learner_case(
-            "bimanual", "bimanual-credit", {"feedback": "summed"}
-        ),
-        "bandit (4 x 100 trials)": learner_case("bandit", "bandit"),
-        "walkway learner (modular)": learner_case("walkway", "modular", n_episodes=3),
-    }
-    if VR.exists():
-        cases["walkway expert (VR subject 31)"] = expert_case(VR / "subj31")
-    print(f"{'kernel':36s} {'steps':>6s} {'compiled ns/step':>17s} "
-          f"{'reference ns/step':>18s} {'ratio':>8s}")
-    for name, (steps, fast, slow) in cases.items():
-        tf = per_call(fast, t_min) / steps * 1e9
-        ts = per_call(slow, t_min / 2) / steps * 1e9
-        print(f"{name:36s} {steps:6d} {tf:17.1f} {ts:18.1f} {ts / tf:8.1f}x")
+    t_min = 0.1 if args.quick else 0.5
+    repeats = 2 if args.quick else 5
+    import modfit
+    from modfit.formats.bandit_csv import read_bandit_csv
 
-    n_subjects = 10 if args.quick else 50
-    log = simulate_log("bimanual", "bimanual-credit", n_subjects=n_subjects, seed=7,
-                       task_settings={"feedback": "summed"})
-    fit(log, "bimanual-decomposed", subjects=log.subjects[:1], progress=False, starts=1)
-    print(f"\nwhole job: fit {n_subjects} subjects x 300 trials, 5 starts each")
-    times = {}
-    for model in ("bimanual-decomposed", "bimanual-credit"):
-        for workers in (1, 2):
-            t0 = time.perf_counter()
-            fit(log, model, starts=5, progress=False, workers=workers)
-            times[model, workers] = time.perf_counter() - t0
-            print(f"  {model:22s} {workers} worker(s): {times[model, workers]:7.2f} s")
-        print(f"  {model:22s} speed-up on 2 workers: "
-              f"{times[model, 1] / times[model, 2]:.2f}x")
+    print(f"modfit benchmark of {Path(modfit.__file__).parent}, {os.cpu_count()} cores, "
+          f"load average {', '.join(f'{v:.1f}' for v in os.getloadavg())}\n")
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        csv = tmp / "bandit.csv"
+        write_bandit_csv(csv)
+        log = read_bandit_csv(csv, columns=COLUMNS)
+        kernel_table(log, t_min)
+        evaluations_table(log)
+        process_table(csv, tmp, repeats=max(2, repeats - 2))
+    import_table(repeats)
 
 
 if __name__ == "__main__":
