@@ -12,16 +12,15 @@ import math
 import os
 import re
 import shutil
-import sys
 from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:  # paper/ is not an installed package: run from the repository
-    sys.path.insert(0, str(REPO))
+from paper import build as pb
+from paper.fill import FillError, fill
+from paper.values import Values
 
-from paper import build as pb  # noqa: E402
+REPO = Path(__file__).resolve().parents[1]
 
 WALKWAY_DATA = REPO.parent / "shared" / "data" / "walkway-vr"
 
@@ -71,7 +70,7 @@ def test_from_outputs_rebuilds_fast(quick_build, tmp_path):
     out, _, _ = quick_build
     res = pb.build(tmp_path / "b", quick=True, from_outputs=out / "outputs", pdf=False,
                    log=lambda m: None)
-    assert res["timings_s"]["total"] < 30
+    assert res["status"] == {} and "copy" in res["timings_s"]  # no analysis ran
     assert (tmp_path / "b" / "paper.md").read_text(encoding="utf-8") == (
         out / "paper.md").read_text(encoding="utf-8")
     assert not (tmp_path / "b" / "outputs" / "fig3_4" / "runs").exists()  # caches not copied
@@ -94,8 +93,9 @@ def test_missing_output_file_is_named(quick_build, tmp_path):
 def test_missing_key_is_named(quick_build, tmp_path):
     out, _, _ = quick_build
     tpl = tmp_path / "m.md"
-    tpl.write_text("# t\n\nA {{ fig3_4.no_such_key :.1f}} and {{ walkway.latent.chance :.2f}}.\n"
-                   "B [[ fig3_4.nope ? x :: y ]].\n", encoding="utf-8")
+    tpl.write_text("# t\n\nA {{ fig3_4.no_such_key | f('.1f') }} and "
+                   "{{ walkway.latent.chance | f('.2f') }}.\n"
+                   "B {% if fig3_4.nope %}x{% else %}y{% endif %}.\n", encoding="utf-8")
     with pytest.raises(pb.BuildError) as e:
         pb.build(tmp_path / "b", quick=True, from_outputs=out / "outputs", manuscript=tpl,
                  pdf=False, log=lambda m: None)
@@ -110,33 +110,69 @@ def test_cli_error_exit_status(tmp_path, capsys):
     assert "no such folder" in capsys.readouterr().err
 
 
-def test_template_expressions(tmp_path):
+def _outputs(tmp_path: Path) -> tuple[Path, dict]:
     d = tmp_path / "outputs"
     for s in pb.STAGES:
         (d / s.name).mkdir(parents=True)
         (d / s.name / s.main).write_text(json.dumps(
-            {"quick": True, "a": {"beta0.1": 2.5, "n": 3, "ok": True, "none": None},
+            {"quick": True, "a": {"beta0.1": 2.5, "n": 3, "ok": True, "none": None,
+                                  "nan": float("nan")},
              "l": [1.0, 4.0]}), encoding="utf-8")
     (d / "fig3_4" / "t.csv").write_text("condition,x\nbeta0.1,7.25\nvariance,8\n",
                                         encoding="utf-8")
-    tpl = pb.Template(pb.Values(d))
-    got = tpl.fill("{{ fig3_4.a.beta0.1 :.2f}} {{ ( fig3_4.a.beta0.1 - 1 ) * 100 :.0f}} "
-                   "{{ len( fig3_4.l ) }} {{ fig3_4.l.1 }} "
-                   "[[ fig3_4.a.ok ? Y{{ fig3_4.a.n }} :: N ]] "
-                   "{{ fig3_4/t.csv[condition=variance].x }} {{ fig3_4.a.none :.2f ?? NA }} "
-                   "{{ recovery.a.n / 4 :.0%}}<!-- dropped -->")
-    assert got == "2.50 150 2 4 Y3 8 NA 75%"
-    assert not tpl.errors
-    tpl.fill("{{ fig3_4.a.none :.2f}}")
-    assert "null" in tpl.errors[-1]
+    return d, {s.namespace: (s.name, s.main) for s in pb.STAGES}
+
+
+def test_template_expressions(tmp_path):
+    d, mains = _outputs(tmp_path)
+    text, records = fill(
+        '{{ fig3_4.a["beta0.1"] | f(".2f") }} {{ ((fig3_4.a["beta0.1"] - 1) * 100) | f(".0f") }} '
+        "{{ len(fig3_4.l) }} {{ fig3_4.l[1] }} {{ fig3_4.a.n }} "
+        "{% if fig3_4.a.ok %}Y{{ fig3_4.a.n }}{% else %}N{% endif %} "
+        '{{ cell("fig3_4/t.csv", "x", condition="variance") }} '
+        '{{ fig3_4.a.none | f(".2f", na="NA") }} {{ fig3_4.a.nan | f(".1f", na="-") }} '
+        '{{ (recovery.a.n / 4) | f(".0%") }}{# dropped #}',
+        Values(d, mains))
+    assert text == "2.50 150 2 4 3 Y3 8 NA - 75%"
+    by_key = {r["key"]: r for r in records if r["key"]}
+    assert by_key["fig3_4.a.beta0.1"]["text"] == "2.50"  # each value names its key
+    assert any(r.get("fallback") and r["text"] == "NA" for r in records)
+
+
+@pytest.mark.parametrize("template, problem", [
+    ('{{ fig3_4.a.none | f(".2f") }}', "null"),
+    ('{{ fig3_4.a.nan }}', "nan"),
+    ("{{ fig3_4.a.nope }} {{ fig3_4.l[7] }}", "2 problem(s)"),
+    ('{{ cell("fig3_4/t.csv", "x", condition="kalman") }}', "matches 0 rows"),
+    ('{{ cell("fig3_4/none.csv", "x") }}', "missing output file"),
+    ("{{ no_such_namespace.x }}", "no_such_namespace"),
+    ("{% if fig3_4.a.ok %}unclosed", "line 1"),
+])
+def test_template_problems_are_named(tmp_path, template, problem):
+    d, mains = _outputs(tmp_path)
+    with pytest.raises(FillError, match=re.escape(problem)):
+        fill(template, Values(d, mains))
+
+
+def test_manuscript_has_no_number_typed_by_hand():
+    """Outside code and template tags, the manuscript's digits are only in names and refs."""
+    text = (REPO / "paper" / "manuscript.md").read_text(encoding="utf-8")
+    text = re.sub(r"\{#.*?#\}|\{\{.*?\}\}|\{%.*?%\}", " ", text, flags=re.S)
+    text = re.sub(r"```.*?```|`[^`]*`|!\[[^\]]*\]\([^)]*\)", " ", text, flags=re.S)
+    text = re.sub(r"^#.*$|[Ss]ections? \d+\.\d+", " ", text, flags=re.M)  # headings, refs
+    decimals = re.findall(r"(?<![\w.])\d+\.\d+(?![\w.])", text)
+    assert not decimals, decimals[:10]
 
 
 def test_markdown_to_html():
     page = pb.markdown_to_html("# T\n\nSome *em* and **strong** `a_b*c*`.\n\n- one\n- two\n\n"
-                               "| a | b |\n|---|---|\n| 1 | 2 |\n\n```\nx < y\n```\n")
-    assert "<h1 id=\"t\">T</h1>" in page
+                               "| a | b |\n|---|---|\n| 1 | 2 |\n\n```\nx < y\n```\n\n"
+                               "![A *caption*](fig.png)\n")
+    assert '<h1 id="t">T</h1>' in page
     assert "<em>em</em>" in page and "<strong>strong</strong>" in page
     assert "<code>a_b*c*</code>" in page
-    assert "<ul><li>one</li><li>two</li></ul>" in page
+    assert re.search(r"<ul>\s*<li>one</li>\s*<li>two</li>\s*</ul>", page)
     assert "<td>1</td>" in page and "<th>a</th>" in page
     assert "x &lt; y" in page
+    assert '<figure><img src="fig.png" alt="A caption">' in page
+    assert "<figcaption>A <em>caption</em></figcaption></figure>" in page
