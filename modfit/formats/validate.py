@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from modfit.errors import LogFormatError
-from modfit.formats.log import LogMeta
+from modfit.formats.meta import LogMeta
 
 try:  # pandas >= 2.3: the string dtype with NaN as its missing value (pandas 3's "str")
     STR_DTYPE = pd.StringDtype(na_value=np.nan)
