@@ -3,7 +3,9 @@
 Each sub-command module exposes ``register(subparsers)``, which adds its parser
 and sets ``func`` (called with the parsed arguments, returning an exit code).
 Errors a user can fix (``modfit.errors.UserError``) are printed as one line,
-without a traceback, and exit with status 2.
+without a traceback, and exit with status 2. Any other exception is also
+printed as one line naming the command's input files (status 1); ``--debug``
+(before or after the sub-command) shows the traceback instead.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import traceback
 
 from modfit.errors import UserError
 
@@ -32,6 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Simulate, fit and check modular reinforcement-learning models of behaviour.",
     )
     parser.add_argument("--version", action="store_true", help="print the version and exit")
+    parser.add_argument("--debug", action="store_true", help=DEBUG_HELP)
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in SUBCOMMANDS:
         try:
@@ -41,7 +45,38 @@ def build_parser() -> argparse.ArgumentParser:
                 continue
             raise
         module.register(subparsers)
+    for sub in subparsers.choices.values():
+        # SUPPRESS: an absent flag after the sub-command keeps the one given before it
+        sub.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                         help=DEBUG_HELP)
     return parser
+
+
+DEBUG_HELP = "on an error, show the full traceback"
+#: Attributes of the parsed arguments that name input files, in the order named in errors.
+INPUT_ARGUMENTS = ("log", "input", "fits")
+
+
+def _inputs(args: argparse.Namespace) -> str:
+    names: list[str] = []
+    for attr in INPUT_ARGUMENTS:
+        value = getattr(args, attr, None)
+        if isinstance(value, str):
+            names.append(value)
+        elif isinstance(value, list):
+            names.extend(str(v) for v in value)
+    return ", ".join(names)
+
+
+def _unexpected(args: argparse.Namespace, exc: BaseException) -> str:
+    """One line for an exception modfit did not expect: the inputs, the exception, a hint."""
+    where = _inputs(args)
+    text = " ".join(str(exc).split()) or "(no message)"
+    return (
+        f"modfit {args.command}: error: {where + ': ' if where else ''}unexpected "
+        f"{type(exc).__name__}: {text[:300]} (modfit did not expect this input; rerun with "
+        "--debug for the traceback and report it if the input looks right)"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -55,14 +90,22 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    debug = bool(getattr(args, "debug", False))
     try:
         return int(args.func(args) or 0)
     except UserError as exc:
+        if debug:
+            traceback.print_exc()
         print(f"modfit {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"modfit {args.command}: interrupted; finished work is kept", file=sys.stderr)
         return 130
+    except Exception as exc:
+        if debug:
+            raise
+        print(_unexpected(args, exc), file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ import pandas as pd
 
 from modfit.agent.spec import ModuleSpec, index_within_runs
 from modfit.errors import LogFormatError
+from modfit.formats.csv_table import read_table
 from modfit.formats.log import BehaviourLog, LogMeta
 
 ROLES = ("subject", "episode", "choice", "reward")
@@ -54,42 +55,55 @@ def read_bandit_csv(path: str | os.PathLike, *, columns=None) -> BehaviourLog:
     columns : dict or str, optional
         Role -> column name for ``subject``, ``choice``, ``reward`` and the
         optional ``episode``; default: columns named after the roles.
+
+    Returns
+    -------
+    BehaviourLog
+        Task ``"bandit"``, one module ``choice`` (one state, one action per
+        choice label), the other columns as ``info_<column>``.
+
+    Raises
+    ------
+    modfit.errors.LogFormatError
+        For an empty file, a header without rows, a missing column, an
+        empty or non-numeric cell, ragged rows, or fewer than two choice
+        labels (naming the file's line and column).
     """
     path = str(path)
     mapping = parse_columns(columns)
-    try:
-        raw = pd.read_csv(path, dtype=str, keep_default_na=False)
-    except FileNotFoundError:
-        raise LogFormatError(path, "no such file") from None
-    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise LogFormatError(path, f"not a readable CSV file ({exc})") from None
+    table = read_table(path, what="bandit CSV")
+    raw = table.frame.fillna("")
+    lines = table.lines
     missing = [f"{r}={c}" for r, c in mapping.items() if c not in raw.columns]
     if missing:
         raise LogFormatError(
             path,
             f"columns not found: {', '.join(missing)}; the file has {', '.join(raw.columns)}",
+            row=table.header_line,
         )
     notes: list[str] = []
     for role, col in mapping.items():
         empty = np.flatnonzero(raw[col].str.strip().to_numpy() == "")
         if empty.size:
             raise LogFormatError(
-                path, f"empty {role} value", row=int(empty[0]) + 2, field=col
+                path, f"empty {role} value", row=int(lines[empty[0]]), field=col
             )
     subject = raw[mapping["subject"]].astype(str).to_numpy()
-    codes, labels = _choice_codes(raw[mapping["choice"]], path, mapping["choice"], notes)
+    codes, labels = _choice_codes(
+        raw[mapping["choice"]], path, mapping["choice"], notes, table.header_line
+    )
     reward = pd.to_numeric(raw[mapping["reward"]], errors="coerce").to_numpy(float)
     bad = np.flatnonzero(~np.isfinite(reward))
     if bad.size:
         raise LogFormatError(
-            path, f"expected a number, got {raw[mapping['reward']].iloc[bad[0]]!r}",
-            row=int(bad[0]) + 2, field=mapping["reward"],
+            path, f"expected a finite number, got {raw[mapping['reward']].iloc[bad[0]]!r}",
+            row=int(lines[bad[0]]), field=mapping["reward"],
         )
     order = pd.unique(subject)
     rank = {s: i for i, s in enumerate(order)}
     subj_rank = np.array([rank[s] for s in subject])
     if np.any(np.diff(subj_rank) < 0):
-        row = int(np.flatnonzero(np.diff(subj_rank) < 0)[0]) + 3
+        row = int(lines[np.flatnonzero(np.diff(subj_rank) < 0)[0] + 1])
         raise LogFormatError(path, "a subject's rows must be contiguous", row=row,
                              field=mapping["subject"])
     if "episode" in mapping:
@@ -101,7 +115,7 @@ def read_bandit_csv(path: str | os.PathLike, *, columns=None) -> BehaviourLog:
             num = {n: i for i, n in enumerate(names)}
             episode[idx] = [num[v] for v in ep_raw[idx]]
             if np.any(np.diff(episode[idx]) < 0):
-                row = int(idx[np.flatnonzero(np.diff(episode[idx]) < 0)[0] + 1]) + 2
+                row = int(lines[idx[np.flatnonzero(np.diff(episode[idx]) < 0)[0] + 1]])
                 raise LogFormatError(path, "an episode's rows must be contiguous", row=row,
                                      field=mapping["episode"])
     else:
@@ -135,13 +149,13 @@ def read_bandit_csv(path: str | os.PathLike, *, columns=None) -> BehaviourLog:
     return BehaviourLog(steps, meta, path=path)
 
 
-def _choice_codes(col: pd.Series, path: str, name: str, notes: list[str]):
-    values = col.str.strip().to_numpy()
+def _choice_codes(col: pd.Series, path: str, name: str, notes: list[str], header: int):
+    values = col.str.strip().to_numpy(dtype=object)
     labels = sorted(pd.unique(values), key=_label_key)
     if len(labels) < 2:
         raise LogFormatError(
             path, f"only one choice label ({labels[0]!r}): a bandit needs at least two arms",
-            field=name,
+            row=header, field=name,
         )
     as_int = [_as_int(x) for x in labels]
     if all(v is not None for v in as_int) and as_int == list(range(len(labels))):

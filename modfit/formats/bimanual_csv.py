@@ -17,19 +17,21 @@ import pandas as pd
 from modfit.agent.spec import ModuleSpec, index_within_runs
 from modfit.errors import LogFormatError
 from modfit.formats.csv_log import infer_text_column
+from modfit.formats.csv_table import read_table
 from modfit.formats.log import BehaviourLog, LogMeta
 
-FIRST_DATA_LINE = 2
 REQUIRED = ("subject", "trial", "choice_left", "choice_right")
 KNOWN = (*REQUIRED, "reward", "reward_left", "reward_right", "block", "session")
 
 
-def _choice_codes(s: pd.Series, name: str, path: str, notes: list[str]) -> np.ndarray:
+def _choice_codes(
+    s: pd.Series, name: str, path: str, notes: list[str], lines: np.ndarray, header: int
+) -> np.ndarray:
     miss = s.isna().to_numpy()
     bad = np.flatnonzero(miss)
     if bad.size:
         raise LogFormatError(
-            path, "expected a choice, found an empty cell", row=int(bad[0]) + 2, field=name
+            path, "expected a choice, found an empty cell", row=int(lines[bad[0]]), field=name
         )
     labels = pd.unique(s.to_numpy(dtype=object))
     numeric = pd.to_numeric(pd.Series(labels, dtype=object), errors="coerce")
@@ -45,7 +47,7 @@ def _choice_codes(s: pd.Series, name: str, path: str, notes: list[str]) -> np.nd
             f"expected two choice labels (0/1, or two others such as A/B), found {len(order)}: "
             + ", ".join(repr(x) for x in order[:10]),
             field=name,
-            row=1,
+            row=int(lines[np.flatnonzero(s.to_numpy(dtype=object) == order[2])[0]]),
         )
     if as_numbers <= {0.0, 1.0} and as_numbers:
         mapping = {x: int(float(x)) for x in order}
@@ -58,19 +60,19 @@ def _choice_codes(s: pd.Series, name: str, path: str, notes: list[str]) -> np.nd
             f"only one choice label, {order[0]!r}: cannot tell which option it is; "
             "code the choices as 0/1",
             field=name,
-            row=1,
+            row=header,
         )
     return s.map(mapping).to_numpy(dtype=np.int64)
 
 
-def _numbers(s: pd.Series, name: str, path: str) -> np.ndarray:
+def _numbers(s: pd.Series, name: str, path: str, lines: np.ndarray) -> np.ndarray:
     num = pd.to_numeric(s, errors="coerce").to_numpy(dtype=np.float64, na_value=np.nan)
     bad = np.flatnonzero(~np.isfinite(num))
     if bad.size:
         i = int(bad[0])
         found = "an empty cell" if pd.isna(s.iloc[i]) else repr(s.iloc[i])
         raise LogFormatError(
-            path, f"expected a finite number, found {found}", row=i + 2, field=name
+            path, f"expected a finite number, found {found}", row=int(lines[i]), field=name
         )
     return num
 
@@ -113,10 +115,8 @@ def read_bimanual_csv(
     mapping is written to ``meta.notes``.
     """
     path = os.fspath(path)
-    try:
-        df = pd.read_csv(path, dtype=str, keep_default_na=False, na_values=[""])
-    except (ValueError, pd.errors.ParserError) as exc:
-        raise LogFormatError(path, f"not a valid CSV table: {exc}") from None
+    table = read_table(path, what="bimanual CSV")
+    df, lines, header = table.frame, table.lines, table.header_line
     df.columns = [str(c).strip() for c in df.columns]
     if columns:
         unknown = sorted(set(columns) - set(KNOWN))
@@ -127,7 +127,7 @@ def read_bimanual_csv(
         absent = [v for v in columns.values() if v not in df.columns]
         if absent:
             raise LogFormatError(
-                path, f"columns= refers to {absent}, not in the file", row=1, field=absent[0]
+                path, f"columns= refers to {absent}, not in the file", row=header, field=absent[0]
             )
         df = df.rename(columns={v: k for k, v in columns.items()})
     for name in REQUIRED:
@@ -135,7 +135,7 @@ def read_bimanual_csv(
             raise LogFormatError(
                 path,
                 f"required column {name!r} is missing (found: {', '.join(df.columns)})",
-                row=1,
+                row=header,
                 field=name,
             )
     has_lr = [c in df.columns for c in ("reward_left", "reward_right")]
@@ -144,7 +144,7 @@ def read_bimanual_csv(
         raise LogFormatError(
             path,
             f"separate feedback needs both reward_left and reward_right; {missing!r} is missing",
-            row=1,
+            row=header,
             field=missing,
         )
     separate = all(has_lr)
@@ -152,7 +152,7 @@ def read_bimanual_csv(
         raise LogFormatError(
             path,
             "expected reward_left and reward_right (separate feedback) or reward (summed feedback)",
-            row=1,
+            row=header,
             field="reward",
         )
 
@@ -160,9 +160,12 @@ def read_bimanual_csv(
     bad = np.flatnonzero(subj.isna().to_numpy())
     if bad.size:
         raise LogFormatError(
-            path, "expected a subject, found an empty cell", row=int(bad[0]) + 2, field="subject"
+            path,
+            "expected a subject, found an empty cell",
+            row=int(lines[bad[0]]),
+            field="subject",
         )
-    trial = _numbers(df["trial"], "trial", path)
+    trial = _numbers(df["trial"], "trial", path, lines)
     codes, _ = pd.factorize(subj)
     # rows of one subject in file order; subjects in order of first appearance
     order = np.argsort(codes, kind="stable")
@@ -175,22 +178,24 @@ def read_bimanual_csv(
         raise LogFormatError(
             path,
             f"trials of subject {subj.iloc[i]!r} must increase: trial {df['trial'].iloc[i]} "
-            f"comes after trial {df['trial'].iloc[prev]} (line {prev + 2})",
-            row=i + 2,
+            f"comes after trial {df['trial'].iloc[prev]} (line {lines[prev]})",
+            row=int(lines[i]),
             field="trial",
         )
 
     notes: list[str] = []
-    left = _choice_codes(df["choice_left"], "choice_left", path, notes)
-    right = _choice_codes(df["choice_right"], "choice_right", path, notes)
+    left = _choice_codes(df["choice_left"], "choice_left", path, notes, lines, header)
+    right = _choice_codes(df["choice_right"], "choice_right", path, notes, lines, header)
     if separate:
-        r_left = _numbers(df["reward_left"], "reward_left", path)
-        r_right = _numbers(df["reward_right"], "reward_right", path)
+        r_left = _numbers(df["reward_left"], "reward_left", path, lines)
+        r_right = _numbers(df["reward_right"], "reward_right", path, lines)
         total = (
-            _numbers(df["reward"], "reward", path) if "reward" in df.columns else r_left + r_right
+            _numbers(df["reward"], "reward", path, lines)
+            if "reward" in df.columns
+            else r_left + r_right
         )
     else:
-        total = _numbers(df["reward"], "reward", path)
+        total = _numbers(df["reward"], "reward", path, lines)
 
     ep_col = "block" if "block" in df.columns else "session" if "session" in df.columns else None
     if ep_col is None:
@@ -200,7 +205,10 @@ def read_bimanual_csv(
         bad = np.flatnonzero(blocks.isna().to_numpy())
         if bad.size:
             raise LogFormatError(
-                path, f"expected a {ep_col}, found an empty cell", row=int(bad[0]) + 2, field=ep_col
+                path,
+                f"expected a {ep_col}, found an empty cell",
+                row=int(lines[bad[0]]),
+                field=ep_col,
             )
         episode = np.zeros(len(df), dtype=np.int64)
         b_sorted = blocks.to_numpy(dtype=object)[order]
@@ -219,7 +227,7 @@ def read_bimanual_csv(
                 path,
                 f"{ep_col} {blocks.iloc[i]!r} of subject {subj.iloc[i]!r} appears again after "
                 f"another {ep_col}; the trials of a {ep_col} must be contiguous",
-                row=i + 2,
+                row=int(lines[i]),
                 field=ep_col,
             )
         notes.append(f"episodes: one per {ep_col}, numbered 0, 1, ... in order of appearance")

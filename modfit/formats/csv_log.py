@@ -10,7 +10,6 @@
 
 from __future__ import annotations
 
-import csv
 import io
 import json
 import os
@@ -21,12 +20,12 @@ import pandas as pd
 
 from modfit.errors import LogFormatError
 from modfit.formats.atomic import atomic_write
+from modfit.formats.csv_table import open_text, parse_table
 from modfit.formats.log import BehaviourLog, LogMeta
 from modfit.formats.validate import STR_DTYPE, is_info
 
 MAGIC = "# modfit-log"
 VERSION = 1
-FIRST_DATA_LINE = 4  # line 1 magic, line 2 metadata, line 3 header
 
 _INT_RE = re.compile(r"^[+-]?\d+$")
 
@@ -60,6 +59,8 @@ def infer_text_column(s: pd.Series) -> pd.Series:
 
 def _read_header(f, path: str) -> LogMeta:
     first = f.readline()
+    if not first.strip():
+        raise LogFormatError(path, "an empty file; expected a modfit log", row=1)
     if not first.startswith(MAGIC):
         raise LogFormatError(
             path,
@@ -90,7 +91,8 @@ def read_csv_log(path: str | os.PathLike) -> BehaviourLog:
     Parameters
     ----------
     path : str or os.PathLike
-        The file.
+        The file: UTF-8, with or without a byte-order mark, ``\\n`` or
+        ``\\r\\n`` line endings.
 
     Returns
     -------
@@ -100,30 +102,21 @@ def read_csv_log(path: str | os.PathLike) -> BehaviourLog:
     ------
     modfit.errors.LogFormatError
         If the file does not follow ``docs/log-format.md`` (the message
-        names the line and column).
+        names the file's own line and the column).
     """
     path = os.fspath(path)
-    with open(path, encoding="utf-8", newline="") as f:
+    with open_text(path) as f:
         meta = _read_header(f, path)
         rest = f.read()
-    header = next(csv.reader(io.StringIO(rest)), None)
-    if not header:
+    if not rest.strip():
         raise LogFormatError(path, "expected a CSV header line after the metadata", row=3)
-    try:
-        df = pd.read_csv(
-            io.StringIO(rest),
-            dtype=dict.fromkeys(header, str),
-            keep_default_na=False,
-            na_values=[""],
-            skip_blank_lines=True,
-        )
-    except (ValueError, pd.errors.ParserError) as exc:
-        raise LogFormatError(path, f"not a valid CSV table: {exc}") from None
+    table = parse_table(rest, path, first_line=3, what="table of steps")
+    df = table.frame
     for name in df.columns:
         if is_info(name):
             df[name] = infer_text_column(df[name])
     return BehaviourLog(
-        df, meta, path=path, _row_offset=FIRST_DATA_LINE, _unit="line", _header_row=3
+        df, meta, path=path, _row_lines=table.lines, _unit="line", _header_row=table.header_line
     )
 
 

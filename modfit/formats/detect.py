@@ -16,7 +16,9 @@ READ_FORMATS = {
     "csv": "canonical modfit CSV log (first line '# modfit-log 1')",
     "mcap": "canonical modfit MCAP log",
     "bimanual-csv": "human bimanual choices: subject, trial, choice_left, choice_right, rewards",
-    "walkway-vr": "a folder of walkway VR recordings (*.data files)",
+    "bandit-csv": "plain bandit choices, one row per trial: subject, choice, reward "
+    "(never detected: name it)",
+    "walkway-vr": "a folder of walkway VR recordings (*.data files, or subjSS/*.data)",
 }
 #: Formats that can be written, by file extension.
 WRITE_FORMATS = {".csv": "csv", ".mcap": "mcap"}
@@ -49,13 +51,19 @@ def detect_format(path: str | os.PathLike) -> str:
     """
     p = Path(path)
     if p.is_dir():
-        if any(p.glob("*.data")):
+        if any(p.glob("*.data")) or any(p.glob("*/*.data")):
             return "walkway-vr"
-        raise LogFormatError(p, f"a folder without *.data files; known formats: {_formats_list()}")
+        raise LogFormatError(
+            p,
+            "a folder without *.data files, in it or in its subfolders (*/*.data); "
+            f"known formats: {_formats_list()}",
+        )
     if not p.exists():
         raise LogFormatError(p, "no such file or folder")
     with open(p, "rb") as f:
         head = f.read(4096)
+    if not head:
+        raise LogFormatError(p, f"an empty file (0 bytes); known formats: {_formats_list()}")
     if head.startswith(_MCAP_MAGIC):
         return "mcap"
     text = head.decode("utf-8", errors="replace")
@@ -87,6 +95,10 @@ def _reader(fmt: str) -> Callable[..., BehaviourLog]:
         from modfit.formats.bimanual_csv import read_bimanual_csv
 
         return read_bimanual_csv
+    if fmt == "bandit-csv":
+        from modfit.formats.bandit_csv import read_bandit_csv
+
+        return read_bandit_csv
     if fmt == "walkway-vr":
         try:
             from modfit.formats.walkway_vr import read_walkway_vr
@@ -107,8 +119,9 @@ def read_log(path: str | os.PathLike, format: str | None = None, **options: Any)
     path : str or os.PathLike
         A file, or a folder of walkway VR recordings.
     format : str, optional
-        One of ``"csv"``, ``"mcap"``, ``"bimanual-csv"``, ``"walkway-vr"``;
-        detected from the content when omitted.
+        One of ``"csv"``, ``"mcap"``, ``"bimanual-csv"``, ``"bandit-csv"``,
+        ``"walkway-vr"``; detected from the content when omitted (never
+        ``"bandit-csv"``).
     **options
         Passed to the format's reader (e.g. ``columns=`` for
         ``"bimanual-csv"``, ``allow_truncated=`` for ``"mcap"``).
@@ -116,6 +129,12 @@ def read_log(path: str | os.PathLike, format: str | None = None, **options: Any)
     Returns
     -------
     BehaviourLog
+
+    Raises
+    ------
+    modfit.errors.LogFormatError
+        For anything wrong with the file; an exception the reader did not
+        expect also becomes one (naming the file, the original chained).
     """
     fmt = detect_format(path) if format is None else format
     reader = _reader(fmt)
@@ -127,6 +146,17 @@ def read_log(path: str | os.PathLike, format: str | None = None, **options: Any)
         raise LogFormatError(path, f"not a UTF-8 text file ({exc}); is it {fmt}?") from None
     except IsADirectoryError:
         raise LogFormatError(path, f"a folder, expected a {fmt} file") from None
+    except UserError:
+        raise
+    except (OSError, MemoryError) as exc:
+        raise LogFormatError(path, f"could not be read ({type(exc).__name__}: {exc})") from exc
+    except Exception as exc:
+        text = " ".join(str(exc).split())[:200]
+        raise LogFormatError(
+            path,
+            f"could not be read as {fmt}: unexpected {type(exc).__name__}: {text} "
+            "(is the file damaged?)",
+        ) from exc
 
 
 def format_for_path(path: str | os.PathLike) -> str:

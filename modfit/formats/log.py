@@ -59,6 +59,7 @@ class BehaviourLog:
         path: str = "<memory>",
         validate: bool = True,
         _row_offset: int = 0,
+        _row_lines: np.ndarray | None = None,
         _unit: str = "row",
         _header_row: int | None = None,
     ) -> None:
@@ -72,6 +73,7 @@ class BehaviourLog:
                 meta,
                 path=self.path,
                 row_offset=_row_offset,
+                row_lines=_row_lines,
                 unit=_unit,
                 header_row=_header_row,
             )

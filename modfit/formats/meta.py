@@ -15,6 +15,7 @@ from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from modfit.agent.spec import ModuleSpec
 from modfit.errors import LogFormatError
@@ -29,6 +30,11 @@ def installed_version() -> str:
 
 
 SCHEMA_VERSION = 1
+
+try:  # pandas >= 2.3: the string dtype with NaN as its missing value (pandas 3's "str")
+    STR_DTYPE = pd.StringDtype(na_value=np.nan)
+except TypeError:  # pragma: no cover - older pandas
+    STR_DTYPE = pd.StringDtype()
 
 
 def _jsonable(value: Any) -> Any:

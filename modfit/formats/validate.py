@@ -15,12 +15,10 @@ import numpy as np
 import pandas as pd
 
 from modfit.errors import LogFormatError
-from modfit.formats.meta import LogMeta
+from modfit.formats.meta import STR_DTYPE, LogMeta
 
-try:  # pandas >= 2.3: the string dtype with NaN as its missing value (pandas 3's "str")
-    STR_DTYPE = pd.StringDtype(na_value=np.nan)
-except TypeError:  # pragma: no cover - older pandas
-    STR_DTYPE = pd.StringDtype()
+__all__ = ["STR_DTYPE", "Column", "canonical_columns", "is_info", "validate_steps"]
+
 
 
 @dataclass(frozen=True)
@@ -65,18 +63,28 @@ def is_info(name: str) -> bool:
 
 
 class _Checker:
-    def __init__(self, path: str, row_offset: int, unit: str, header_row: int | None):
+    def __init__(
+        self,
+        path: str,
+        row_offset: int,
+        unit: str,
+        header_row: int | None,
+        row_lines: np.ndarray | None = None,
+    ):
         self.path = path
         self.row_offset = row_offset
         self.unit = unit
         self.header_row = header_row
+        self.row_lines = row_lines
 
     def fail(self, message: str, pos: int | None = None, field: str | None = None):
         if pos is None:
             raise LogFormatError(self.path, message, row=self.header_row, field=field, unit="line")
-        raise LogFormatError(
-            self.path, message, row=int(pos) + self.row_offset, field=field, unit=self.unit
-        )
+        if self.row_lines is not None:
+            row = int(self.row_lines[int(pos)])
+        else:
+            row = int(pos) + self.row_offset
+        raise LogFormatError(self.path, message, row=row, field=field, unit=self.unit)
 
     def first(self, mask: np.ndarray) -> int | None:
         hits = np.flatnonzero(mask)
@@ -207,6 +215,7 @@ def validate_steps(
     row_offset: int = 0,
     unit: str = "row",
     header_row: int | None = None,
+    row_lines: np.ndarray | None = None,
 ) -> pd.DataFrame:
     """Check a step table and return it with canonical column order and dtypes.
 
@@ -226,6 +235,9 @@ def validate_steps(
         What a row is called in errors (``"line"``, ``"/steps message"``).
     header_row : int, optional
         Line of the CSV header, named in errors about whole columns.
+    row_lines : numpy.ndarray, optional
+        The file line of each row (a CSV file with blank lines or cells
+        spanning lines); replaces ``row_offset`` when given.
 
     Returns
     -------
@@ -240,7 +252,7 @@ def validate_steps(
     modfit.errors.LogFormatError
         At the first problem.
     """
-    ck = _Checker(path, row_offset, unit, header_row)
+    ck = _Checker(path, row_offset, unit, header_row, row_lines)
     if not isinstance(steps, pd.DataFrame):
         raise TypeError(f"steps must be a pandas DataFrame, got {type(steps).__name__}")
     cols = {c.name: c for c in canonical_columns(meta)}

@@ -1,0 +1,157 @@
+"""A CSV table read as text, every row checked, with the file's own line numbers.
+
+pandas reports a ragged row by its line within the table (not the file),
+fills short rows with empty cells without a word, and renames duplicated
+column names (``a``, ``a.1``). The readers here use the standard ``csv``
+module instead, so that every refusal names the line of the file as an
+editor shows it: blank lines, header lines above the table and quoted cells
+spanning several lines are all counted.
+
+Accepted: UTF-8 with or without a byte-order mark (Excel, Windows tools),
+``\\n`` or ``\\r\\n`` line endings, blank lines (skipped).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from modfit.errors import LogFormatError
+from modfit.formats.meta import STR_DTYPE
+
+BOM = "\ufeff"
+
+
+@dataclass(frozen=True)
+class CsvTable:
+    """The cells of a CSV table as text.
+
+    Attributes
+    ----------
+    frame : pandas.DataFrame
+        One string column per header name, NaN where a cell is empty.
+    lines : numpy.ndarray
+        int64 ``[n_rows]``: the file line on which each row starts (1-based).
+    header_line : int
+        The file line of the header.
+    """
+
+    frame: pd.DataFrame
+    lines: np.ndarray
+    header_line: int
+
+
+def open_text(path: str):
+    """Open a text file as UTF-8 (a leading byte-order mark is dropped), keeping line ends."""
+    return open(path, encoding="utf-8-sig", newline="")
+
+
+def parse_table(text: str, path: str, *, first_line: int = 1, what: str = "CSV table") -> CsvTable:
+    """Parse CSV text whose first non-blank line is the header.
+
+    Parameters
+    ----------
+    text : str
+        The table (header and rows), as read from the file.
+    path : str
+        File named in errors.
+    first_line : int
+        File line of the first line of ``text``.
+    what : str
+        What the table is, for errors (``"bandit CSV"``).
+
+    Raises
+    ------
+    modfit.errors.LogFormatError
+        For a table without a header or without rows, a duplicated or empty
+        column name, a row with more or fewer cells than the header, or a
+        malformed quoted cell (each naming the file line).
+    """
+    if text.startswith(BOM):
+        text = text[1:]
+    reader = csv.reader(io.StringIO(text), strict=True)
+    offset = first_line - 1
+    header: list[str] | None = None
+    header_line = first_line
+    rows: list[list[str]] = []
+    starts: list[int] = []
+    start = offset + 1
+    try:
+        for row in reader:
+            line = start
+            start = offset + reader.line_num + 1
+            if not row:
+                continue
+            if header is None:
+                header, header_line = row, line
+                _check_header(header, path, line)
+                continue
+            if len(row) != len(header):
+                more = "more" if len(row) > len(header) else "fewer"
+                raise LogFormatError(
+                    path,
+                    f"{len(row)} cells, {more} than the {len(header)} columns of the header "
+                    f"(line {header_line}); expected one cell per column "
+                    "(quote cells that hold commas)",
+                    row=line,
+                )
+            rows.append(row)
+            starts.append(line)
+    except csv.Error as exc:
+        raise LogFormatError(path, f"malformed CSV ({exc})", row=offset + reader.line_num) from None
+    if header is None:
+        raise LogFormatError(
+            path,
+            f"expected a {what}: a header line and one row per line, found no lines",
+            row=first_line,
+        )
+    if not rows:
+        raise LogFormatError(
+            path,
+            f"the header ({', '.join(header)}) is followed by no data rows; "
+            "expected at least one row",
+            row=header_line,
+        )
+    columns = list(zip(*rows, strict=True))
+    frame = pd.DataFrame(
+        {name: _text_column(cells) for name, cells in zip(header, columns, strict=True)},
+        index=pd.RangeIndex(len(rows)),
+    )
+    return CsvTable(frame, np.asarray(starts, dtype=np.int64), header_line)
+
+
+def read_table(path: str, *, what: str = "CSV table") -> CsvTable:
+    """Read a whole CSV file (header on its first non-blank line), see :func:`parse_table`."""
+    with open_text(path) as f:
+        text = f.read()
+    if not text.strip():
+        raise LogFormatError(
+            path,
+            f"an empty file; expected a {what}: a header line and one row per line",
+        )
+    return parse_table(text, path, what=what)
+
+
+def _check_header(header: list[str], path: str, line: int) -> None:
+    names = [h.strip() for h in header]
+    for k, name in enumerate(names):
+        if not name:
+            raise LogFormatError(
+                path, f"column {k + 1} of the header has no name; expected a name", row=line
+            )
+        if name in names[:k]:
+            raise LogFormatError(
+                path,
+                f"column {name!r} appears more than once in the header",
+                row=line,
+                field=name,
+            )
+
+
+def _text_column(cells: tuple[str, ...]) -> pd.Series:
+    s = pd.Series(cells, dtype=object)
+    return s.where(s != "", None).astype(STR_DTYPE)
