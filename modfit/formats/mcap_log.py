@@ -17,15 +17,16 @@ import dataclasses
 import json
 import os
 import struct
+import zlib
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import pandas as pd
 from mcap.decoder import DecoderFactory
-from mcap.exceptions import EndOfFile, InvalidMagic
-from mcap.records import Channel, Footer, Header, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.exceptions import EndOfFile
+from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, Metadata, Schema
+from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from modfit.errors import LogFormatError
@@ -143,7 +144,9 @@ def write_mcap_log(log: BehaviourLog, path: str | os.PathLike, *, episodes: bool
     has_cond = "condition" in steps.columns
 
     with atomic_write(path, "wb") as f:
-        writer = Writer(f, chunk_size=CHUNK_SIZE, compression=compression)
+        writer = Writer(
+            f, chunk_size=CHUNK_SIZE, compression=compression, enable_data_crcs=True
+        )
         try:
             writer.start(profile=PROFILE, library=f"modfit {installed_version()}")
             writer.add_metadata(METADATA_NAME, meta_record)
@@ -190,6 +193,65 @@ def _infer_objects(values: list) -> pd.Series:
     return pd.Series(values, dtype=object)
 
 
+class _Damage(Exception):
+    """The file stops parsing at ``offset``: ``what`` says how (raised inside the reader only)."""
+
+    def __init__(self, what: str, offset: int, chunk: int | None = None, content: bool = False):
+        super().__init__(what)
+        self.what = what
+        self.offset = offset
+        self.chunk = chunk
+        self.content = content  # the records parse (CRCs match) but a message is wrong
+
+    def where(self) -> str:
+        chunk = "" if self.chunk is None else f"chunk {self.chunk}, "
+        return f"{chunk}byte offset {self.offset}"
+
+
+def _describe(exc: BaseException) -> str:
+    if isinstance(exc, CRCValidationError):
+        crc = f"CRC mismatch (expected {exc.expected:#010x}, computed {exc.actual:#010x})"
+        if isinstance(exc.record, DataEnd):
+            return f"data section {crc}: a byte before this offset was changed"
+        return crc
+    if isinstance(exc, (EndOfFile, struct.error)):
+        return "a record runs past the end of the file"
+    text = " ".join(str(exc).split())[:160]
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+class _McapScan:
+    """The records of an MCAP file in order, with the chunk and byte offset of each."""
+
+    def __init__(self, f, size: int):
+        self.f = f
+        self.reader = StreamReader(
+            f, emit_chunks=True, validate_crcs=True, record_size_limit=max(size, 1)
+        )
+        self.chunk = -1
+
+    def __iter__(self):
+        records = iter(self.reader.records)
+        while True:
+            offset = max(self.f.tell(), len(MAGIC))
+            try:
+                record = next(records)
+            except StopIteration:
+                return
+            except Exception as exc:  # any parse failure is damage at this offset
+                raise _Damage(_describe(exc), offset) from exc
+            if isinstance(record, Chunk):
+                self.chunk += 1
+                try:
+                    inner = breakup_chunk(record, validate_crc=True)
+                except Exception as exc:
+                    raise _Damage(_describe(exc), offset, self.chunk) from exc
+                for r in inner:
+                    yield r, offset, self.chunk
+            else:
+                yield record, offset, None
+
+
 def read_mcap_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> BehaviourLog:
     """Read an MCAP behaviour log.
 
@@ -198,8 +260,11 @@ def read_mcap_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> 
     path : str or os.PathLike
         The file.
     allow_truncated : bool, default False
-        Return the complete steps of a file that was cut off (with a note
-        in ``meta.notes``) instead of raising.
+        For a file that really ends early (cut off before its end, e.g. a
+        recording that was interrupted): return the steps of its complete
+        chunks (with a note in ``meta.notes``) instead of raising. A file
+        of full length that does not parse is corrupted, and refused
+        whatever this says.
 
     Returns
     -------
@@ -209,8 +274,9 @@ def read_mcap_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> 
     ------
     modfit.errors.LogFormatError
         For a file that is not MCAP, not a modfit log, cut off (naming the
-        last complete step message), or whose steps break the schema
-        (naming the ``/steps`` message index).
+        last complete step message), corrupted (a CRC mismatch or a record
+        that does not parse, naming the chunk and byte offset), or whose
+        steps break the schema (naming the ``/steps`` message index).
     """
     path = os.fspath(path)
     decoder_factory = JsonDecoderFactory()
@@ -220,17 +286,19 @@ def read_mcap_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> 
     meta_raw: dict[str, str] | None = None
     rows: list[dict] = []
     footer = False
-    problem: str | None = None
+    damage: _Damage | None = None
+    size = os.path.getsize(path)
     with open(path, "rb") as f:
         head = f.read(len(MAGIC))
         if head != MAGIC:
             raise LogFormatError(
                 path, f"not an MCAP file: expected the MCAP magic bytes, found {head[:8]!r}"
             )
+        f.seek(max(size - len(MAGIC), 0))
+        ends_with_magic = size >= 2 * len(MAGIC) and f.read(len(MAGIC)) == MAGIC
         f.seek(0)
-        reader = StreamReader(f, validate_crcs=True)
         try:
-            for record in reader.records:
+            for record, offset, chunk in _McapScan(f, size):
                 if isinstance(record, Header):
                     if record.profile != PROFILE:
                         raise LogFormatError(
@@ -245,54 +313,41 @@ def read_mcap_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> 
                 elif isinstance(record, Channel):
                     channels[record.id] = record
                 elif isinstance(record, Message):
-                    channel = channels.get(record.channel_id)
-                    if channel is None:
-                        raise LogFormatError(
-                            path,
-                            f"message on unknown channel {record.channel_id}",
-                            row=len(rows),
-                            unit=STEP_UNIT,
-                        )
-                    if channel.topic != STEPS_TOPIC:
+                    msg = _step_message(record, channels, schemas, decoders, decoder_factory)
+                    if msg is None:
                         continue
-                    decoder = decoders.get(channel.id)
-                    if decoder is None:
-                        decoder = decoder_factory.decoder_for(
-                            channel.message_encoding, schemas.get(channel.schema_id)
-                        )
-                        if decoder is None:
-                            raise LogFormatError(
-                                path,
-                                f"channel {STEPS_TOPIC}: message encoding "
-                                f"{channel.message_encoding!r}, expected 'json'",
-                            )
-                        decoders[channel.id] = decoder
-                    try:
-                        msg = decoder(record.data)
-                    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-                        problem = f"message {len(rows)} does not decode ({exc})"
-                        break
-                    if not isinstance(msg, dict):
-                        raise LogFormatError(
-                            path, "expected a JSON object", row=len(rows), unit=STEP_UNIT
+                    if isinstance(msg, _Bad):
+                        raise _Damage(
+                            f"/steps message {len(rows)}: {msg.why}", offset, chunk, content=True
                         )
                     rows.append(msg)
                 elif isinstance(record, Footer):
                     footer = True
-        except LogFormatError:
-            raise
-        except InvalidMagic:
-            problem = "the file does not end with the MCAP magic bytes"
-        except (EndOfFile, struct.error):
-            problem = "the file ends inside a record"
-        except Exception as exc:  # any other failure to parse means a damaged file
-            problem = f"{type(exc).__name__}: {exc}".rstrip(": ")
+                    if ends_with_magic:
+                        _check_summary(f, record, offset, size)
+        except _Damage as exc:
+            damage = exc
+    truncated = damage is not None or not footer
+    if truncated and (ends_with_magic or (damage is not None and damage.content)):
+        why = damage.what if damage is not None else "no footer record"
+        where = damage.where() if damage is not None else f"byte offset {size}"
+        full = (
+            "the file has its full length (it ends with the MCAP magic bytes), so bytes inside "
+            "it were changed"
+            if ends_with_magic
+            else "its records are intact (CRCs match) but a message is wrong"
+        )
+        raise LogFormatError(
+            path,
+            f"corrupted at {where}: {why}; {full}; {len(rows)} /steps messages read before "
+            "the damage; restore the file from a copy",
+        )
     if meta_raw is None:
-        if problem is not None or not footer:
+        if truncated:
             raise LogFormatError(
                 path,
                 f"truncated before the {METADATA_NAME!r} metadata record (no step messages "
-                f"read); expected an MCAP footer ({problem or 'the file ends early'})",
+                f"read); expected an MCAP footer (the file ends early, at byte {size})",
             )
         raise LogFormatError(
             path, f"an MCAP file but not a modfit log: no {METADATA_NAME!r} metadata record"
@@ -304,11 +359,14 @@ def read_mcap_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> 
     columns = fields.pop("columns", None)
     n_steps = fields.pop("n_steps", None)
     meta = LogMeta.from_json_dict(fields, path=path)
-    if problem is not None or not footer:
+    if truncated:
         total = f"{n_steps}" if isinstance(n_steps, int) else "an unknown number"
         last = f"after message {len(rows) - 1}" if rows else "before the first message"
-        detail = f" ({problem})" if problem else ""
-        msg = f"truncated {last} of {total} /steps messages; expected an MCAP footer{detail}"
+        detail = f"; the last chunk read is cut ({damage.what})" if damage else ""
+        msg = (
+            f"truncated {last} of {total} /steps messages; expected an MCAP footer (the file "
+            f"ends early, at byte {size}){detail}"
+        )
         if not allow_truncated:
             raise LogFormatError(
                 path, msg + f"; to keep the {len(rows)} complete steps: modfit convert "
@@ -321,7 +379,56 @@ def read_mcap_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> 
         raise LogFormatError(
             path, f"the metadata says {n_steps} /steps messages, the file holds {len(rows)}"
         )
+    if not rows and not truncated:
+        raise LogFormatError(path, "no /steps messages; expected at least one step")
     return BehaviourLog(_frame(rows, columns, meta), meta, path=path, _unit=STEP_UNIT)
+
+
+def _check_summary(f, footer: Footer, footer_offset: int, size: int) -> None:
+    """Raise _Damage if the summary section (indexes, statistics) fails the footer's CRC."""
+    if footer.summary_crc == 0:
+        return
+    start = footer.summary_start or footer_offset
+    end = size - len(MAGIC) - 4  # the CRC covers the footer up to its own crc field
+    if not 0 < start <= end:
+        raise _Damage(f"the footer's summary start {start} lies outside the file", footer_offset)
+    here = f.tell()
+    f.seek(start)
+    crc = zlib.crc32(f.read(end - start))
+    f.seek(here)
+    if crc != footer.summary_crc:
+        raise _Damage(
+            f"summary section (indexes and statistics, from byte {start}): CRC mismatch "
+            f"(expected {footer.summary_crc:#010x}, computed {crc:#010x})",
+            start,
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class _Bad:
+    why: str
+
+
+def _step_message(record, channels, schemas, decoders, factory) -> dict | _Bad | None:
+    """The decoded ``/steps`` message, None for another channel, _Bad if it does not decode."""
+    channel = channels.get(record.channel_id)
+    if channel is None:
+        return _Bad(f"on channel {record.channel_id}, which was never declared")
+    if channel.topic != STEPS_TOPIC:
+        return None
+    decoder = decoders.get(channel.id)
+    if decoder is None:
+        decoder = factory.decoder_for(channel.message_encoding, schemas.get(channel.schema_id))
+        if decoder is None:
+            return _Bad(f"message encoding {channel.message_encoding!r}, expected 'json'")
+        decoders[channel.id] = decoder
+    try:
+        msg = decoder(record.data)
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        return _Bad(f"not JSON ({exc})")
+    if not isinstance(msg, dict):
+        return _Bad(f"expected a JSON object, found {type(msg).__name__}")
+    return msg
 
 
 def _frame(rows: list[dict], columns: Any, meta: LogMeta) -> pd.DataFrame:
