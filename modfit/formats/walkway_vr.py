@@ -103,72 +103,121 @@ def _find_files(path: Path) -> list[Path]:
 
 
 def _pairs(text: str, path: Path, line: int, fld: str) -> np.ndarray:
-    parts = [p for p in text.strip().split(";") if p.strip()]
+    body = text.strip()
+    if body and not body.endswith(";"):
+        raise LogFormatError(
+            path,
+            f"expected 'x,z' pairs each ending in ';', found {_short(body)!r} without the final "
+            "';' (a cut line?)",
+            row=line,
+            field=fld,
+        )
+    parts = body.split(";")[:-1] if body else []
     out = np.empty((len(parts), 2))
     for k, p in enumerate(parts):
-        xy = p.split(",")
-        if len(xy) != 2:
-            raise LogFormatError(
-                path, f"expected 'x,z' pairs each ending in ';', found {p!r}", row=line, field=fld
-            )
-        try:
-            out[k, 0] = float(xy[0])
-            out[k, 1] = float(xy[1])
-        except ValueError:
-            raise LogFormatError(
-                path, f"expected numbers in 'x,z', found {p!r}", row=line, field=fld
-            ) from None
-    if not np.all(np.isfinite(out)):
-        raise LogFormatError(path, "coordinates must be finite numbers", row=line, field=fld)
+        out[k] = _point(p, path, line, fld)
     return out
 
 
+def _point(text: str, path: Path, line: int, fld: str) -> tuple[float, float]:
+    """One ``x,z`` point of finite numbers."""
+    xy = text.split(",")
+    try:
+        if len(xy) != 2:
+            raise ValueError
+        x, z = float(xy[0]), float(xy[1])
+    except ValueError:
+        raise LogFormatError(
+            path,
+            f"expected a point 'x,z' of two numbers, found {_short(text)!r}",
+            row=line,
+            field=fld,
+        ) from None
+    if not (math.isfinite(x) and math.isfinite(z)):
+        raise LogFormatError(
+            path, f"coordinates must be finite numbers, found {text!r}", row=line, field=fld
+        )
+    return x, z
+
+
+def _short(text: str, n: int = 40) -> str:
+    return text if len(text) <= n else "..." + text[-n:]
+
+
+def _read_lines(path: Path) -> list[tuple[int, str]]:
+    """The non-blank lines of a .data file with their numbers; a cut last line is refused."""
+    try:
+        with open(path, encoding="utf-8-sig", newline="") as fh:
+            text = fh.read()
+    except UnicodeDecodeError as exc:
+        raise LogFormatError(path, f"not a UTF-8 text file ({exc})") from None
+    lines = text.splitlines(keepends=True)
+    if lines and lines[-1].strip() and not lines[-1].endswith(("\n", "\r")):
+        raise LogFormatError(
+            path,
+            "the last line does not end with a line break: the file looks cut off mid-line "
+            "(every line of a recording ends with one)",
+            row=len(lines),
+        )
+    return [(k, raw.rstrip("\r\n")) for k, raw in enumerate(lines, start=1) if raw.strip()]
+
+
 def _read_trial(path: Path) -> dict:
-    """Parse one .data file into arrays; errors name the line and field."""
+    """Parse one .data file into arrays: every field of every line is checked.
+
+    Errors name the line and field.
+    """
     samples = []
-    with open(path, encoding="utf-8") as fh:
-        for line_no, raw in enumerate(fh, start=1):
-            if not raw.strip():
-                continue
-            fields = raw.rstrip("\r\n").split("#")
-            if len(fields) != len(_FIELDS):
-                raise LogFormatError(
-                    path,
-                    f"expected {len(_FIELDS)} fields separated by '#' "
-                    f"({' # '.join(_FIELDS)}), found {len(fields)}",
-                    row=line_no,
-                )
-            try:
-                t = int(fields[0])
-            except ValueError:
-                raise LogFormatError(
-                    path,
-                    f"expected an integer step index, found {fields[0]!r}",
-                    row=line_no,
-                    field="t",
-                ) from None
-            pose = fields[1].split(",")
-            try:
-                if len(pose) != 3:
-                    raise ValueError
-                x, z, h = (float(v) for v in pose)
-                if not (math.isfinite(x) and math.isfinite(z) and math.isfinite(h)):
-                    raise ValueError
-            except ValueError:
-                raise LogFormatError(
-                    path,
-                    f"expected three numbers 'x,z,heading', found {fields[1]!r}",
-                    row=line_no,
-                    field="x,z,heading",
-                ) from None
-            targets = _pairs(fields[2], path, line_no, "targets")
-            obstacles = _pairs(fields[3], path, line_no, "obstacles")
-            waypoints = _pairs(fields[4], path, line_no, "waypoints")
-            if waypoints.shape[0] < 2:
-                raise LogFormatError(
-                    path, "expected at least 2 waypoints", row=line_no, field="waypoints"
-                )
-            samples.append((line_no, t, x, z, h, targets, obstacles, waypoints))
+    for line_no, raw in _read_lines(path):
+        fields = raw.split("#")
+        if len(fields) != len(_FIELDS):
+            raise LogFormatError(
+                path,
+                f"expected {len(_FIELDS)} fields separated by '#' "
+                f"({' # '.join(_FIELDS)}), found {len(fields)}",
+                row=line_no,
+            )
+        try:
+            t = int(fields[0])
+        except ValueError:
+            raise LogFormatError(
+                path,
+                f"expected an integer step index, found {fields[0]!r}",
+                row=line_no,
+                field="t",
+            ) from None
+        expected_t = samples[-1][1] + 1 if samples else 0
+        if t != expected_t:
+            raise LogFormatError(
+                path,
+                f"expected step index {expected_t} (indices count 0, 1, 2, ... line by "
+                f"line), found {t}",
+                row=line_no,
+                field="t",
+            )
+        pose = fields[1].split(",")
+        try:
+            if len(pose) != 3:
+                raise ValueError
+            x, z, h = (float(v) for v in pose)
+            if not (math.isfinite(x) and math.isfinite(z) and math.isfinite(h)):
+                raise ValueError
+        except ValueError:
+            raise LogFormatError(
+                path,
+                f"expected three numbers 'x,z,heading', found {fields[1]!r}",
+                row=line_no,
+                field="x,z,heading",
+            ) from None
+        targets = _pairs(fields[2], path, line_no, "targets")
+        obstacles = _pairs(fields[3], path, line_no, "obstacles")
+        waypoints = _pairs(fields[4], path, line_no, "waypoints")
+        if waypoints.shape[0] < 2:
+            raise LogFormatError(
+                path, "expected at least 2 waypoints", row=line_no, field="waypoints"
+            )
+        _point(fields[5].strip(), path, line_no, "elevator")
+        samples.append((line_no, t, x, z, h, targets, obstacles, waypoints))
     if len(samples) < 2:
         raise LogFormatError(path, f"a trial needs at least 2 samples, found {len(samples)}")
     return {"samples": samples}
