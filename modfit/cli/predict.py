@@ -21,8 +21,61 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+def read_fits(path: str):
+    """A FITS.csv and the task of the log it was fitted on (from its JSON sidecar, if any).
+
+    Returns
+    -------
+    fits : pandas.DataFrame
+    task : str or None
+        ``settings.task`` of ``<path>.json``; None without a sidecar.
+
+    Raises
+    ------
+    modfit.errors.UserError
+        For a missing, empty or unreadable file or sidecar.
+    """
+    import json
+    from pathlib import Path
+
     import pandas as pd
+
+    p = Path(path)
+    if not p.is_file():
+        raise UserError(f"--fits {path}: no such file" + (" (a folder)" if p.is_dir() else ""))
+    try:
+        fits = pd.read_csv(p)
+    except pd.errors.EmptyDataError:
+        raise UserError(f"--fits {path}: an empty file; expected a FITS.csv from 'modfit fit'")\
+            from None
+    except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
+        text = " ".join(str(exc).split())[:160]
+        raise UserError(
+            f"--fits {path}: not a FITS.csv from 'modfit fit' (not a readable table: {text})"
+        ) from None
+    sidecar = Path(f"{p}.json")
+    task = None
+    if sidecar.is_file():
+        try:
+            info = json.loads(sidecar.read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise UserError(f"{sidecar}: the fits' JSON sidecar is not JSON ({exc})") from None
+        settings = info.get("settings") if isinstance(info, dict) else None
+        if isinstance(settings, dict) and isinstance(settings.get("task"), str):
+            task = settings["task"]
+        models = info.get("models") if isinstance(info, dict) else None
+        if isinstance(models, list):  # several models in one FITS.csv
+            tasks = {
+                m["settings"].get("task") for m in models
+                if isinstance(m, dict) and isinstance(m.get("settings"), dict)
+            }
+            task = tasks.pop() if len(tasks) == 1 and None not in tasks else None
+    return fits, task
+
+
+def run(args) -> int:
+    import sys
+    import warnings
 
     from modfit.cli.options import output_path
     from modfit.formats import read_log
@@ -30,12 +83,13 @@ def run(args) -> int:
     from modfit.predict import predict
 
     out = output_path(args.out, args.force, suffixes=(".csv",))
+    fits, task = read_fits(args.fits)
     log = read_log(args.log, format=args.format)
-    try:
-        fits = pd.read_csv(args.fits)
-    except FileNotFoundError:
-        raise UserError(f"{args.fits}: no such file") from None
-    table = predict(log, fits, model=args.model)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        table = predict(log, fits, model=args.model, source=args.fits, task=task)
+    for w in caught:
+        print(f"warning: {w.message}", file=sys.stderr)
     with atomic_write(out) as f:
         table.to_csv(f, index=False)
     print(f"wrote {out}: {len(table)} steps; mean log-probability per step "

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from modfit.cli.options import output_path, parse_assignments
-from modfit.errors import ModelSpecError, UserError
+from modfit.errors import UserError
 
 
 def register(subparsers) -> None:
@@ -58,9 +58,27 @@ def run(args) -> int:
             args.task, model, n_subjects=args.subjects, params=params, seed=args.seed,
             n_episodes=args.episodes, task_settings=settings, progress=not args.no_progress,
         )
-    except (ModelSpecError, TypeError, ValueError) as exc:
-        raise UserError(str(exc)) from exc
+    except (UserError, TypeError, ValueError) as exc:
+        raise UserError(explain_value_error(exc, {"--param": params,
+                                                  "--task-setting": settings})) from exc
     write_log(log, out)
     print(f"wrote {out}: {len(log.steps)} steps, {len(log.subjects)} subjects "
           f"({args.task}, model {log.meta.generator['model']}, seed {args.seed})")
     return 0
+
+
+def explain_value_error(exc: Exception, given: dict[str, dict]) -> str:
+    """The error with the option and name of the value it is about, when it quotes one.
+
+    ``float("abc")`` says only ``could not convert string to float: 'abc'``;
+    this finds ``--param alpha=abc`` among the values given on the command line.
+    """
+    text = str(exc)
+    number = "; expected a number" if "float" in text or "int()" in text else ""
+    for option, values in given.items():
+        for name, value in values.items():
+            if isinstance(value, str) and (repr(value) in text or f'"{value}"' in text):
+                return f"{option} {name}={value}: cannot use {value!r} ({text}){number}"
+    if isinstance(exc, UserError):
+        return text
+    return f"{text} (check the --param and --task-setting values)"
