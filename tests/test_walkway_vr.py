@@ -140,3 +140,98 @@ def test_path_is_oriented_the_way_each_trial_is_walked():
     moving = f["info_step_len"] >= 0.05
     ahead = (np.abs(f.loc[moving, "info_angle_path"]) < 90).mean()
     assert ahead > 0.9  # the look-ahead point lies ahead of the walker
+
+
+LINE0 = "0#0,0,0#1,1;#2,2;#0,0;1,0;#1,0"
+LINE1 = "1#0,0.2,0#1,1;#2,2;#0,0;1,0;#1,0"
+
+
+def _trial(tmp_path, text: str, name: str = "01_1_2.data") -> Path:
+    path = tmp_path / "subj01" / name
+    path.parent.mkdir(exist_ok=True)
+    path.write_bytes(text.encode())
+    return path
+
+
+@pytest.mark.parametrize("cut", range(1, len(LINE1)))
+def test_a_last_line_cut_anywhere_is_refused(tmp_path, cut):
+    path = _trial(tmp_path, LINE0 + "\n" + LINE1 + "\n" + LINE1.replace("1#", "2#", 1)[:cut])
+    with pytest.raises(LogFormatError) as err:
+        read_walkway_vr(path)
+    assert err.value.row == 3 and str(path) in str(err.value), str(err.value)
+
+
+@pytest.mark.parametrize(
+    "line,field,words",
+    [
+        ("1#0,0.2,0#1,1;#2,2;#0,0;1,0;#1", "elevator", "two numbers"),
+        ("1#0,0.2,0#1,1;#2,2;#0,0;1,0;#1,x", "elevator", "'1,x'"),
+        ("1#0,0.2,0#1,1;#2,2;#0,0;1,0;#", "elevator", "two numbers"),
+        ("1#0,0.2,0#1,1#2,2;#0,0;1,0;#1,0", "targets", "final ';'"),
+        ("1#0,0.2,0#1,1;#2,2;#0,0;1,0#1,0", "waypoints", "final ';'"),
+        ("1#0,0.2,0#1,1;#2,2;3;#0,0;1,0;#1,0", "obstacles", "'3'"),
+        ("1#0,0.2,0#1,1;#2,inf;#0,0;1,0;#1,0", "obstacles", "finite"),
+        ("2#0,0.2,0#1,1;#2,2;#0,0;1,0;#1,0", "t", "expected step index 1"),
+        ("0#0,0.2,0#1,1;#2,2;#0,0;1,0;#1,0", "t", "expected step index 1"),
+        ("1.5#0,0.2,0#1,1;#2,2;#0,0;1,0;#1,0", "t", "integer"),
+        ("1#0,0.2,nan#1,1;#2,2;#0,0;1,0;#1,0", "x,z,heading", "three numbers"),
+    ],
+)
+def test_every_field_of_every_line_is_checked(tmp_path, line, field, words):
+    path = _trial(tmp_path, LINE0 + "\n" + line + "\n")
+    with pytest.raises(LogFormatError) as err:
+        read_walkway_vr(path)
+    assert err.value.row == 2 and err.value.field == field, str(err.value)
+    assert words in str(err.value)
+
+
+def test_first_step_index_is_zero(tmp_path):
+    path = _trial(tmp_path, LINE1 + "\n" + LINE1.replace("1#", "2#", 1) + "\n")
+    with pytest.raises(LogFormatError, match="expected step index 0") as err:
+        read_walkway_vr(path)
+    assert err.value.row == 1
+
+
+def test_bom_crlf_and_no_targets_are_accepted(tmp_path):
+    plain = read_walkway_vr(_trial(tmp_path, LINE0 + "\n" + LINE1 + "\n"))
+    other = tmp_path / "other"
+    other.mkdir()
+    text = "\ufeff" + LINE0 + "\r\n" + LINE1 + "\r\n"
+    windows = read_walkway_vr(_trial(other, text))
+    assert windows.steps.equals(plain.steps)
+    empty_targets = LINE0.replace("#1,1;#", "##") + "\n" + LINE1.replace("#1,1;#", "##") + "\n"
+    no_targets = read_walkway_vr(_trial(tmp_path, empty_targets, "01_2_1.data"))
+    assert no_targets.steps["info_n_targets"].tolist() == [0]
+
+
+def test_non_utf8_file_is_refused(tmp_path):
+    path = _trial(tmp_path, LINE0 + "\n")
+    path.write_bytes(b"\xff\xfe" + path.read_bytes())
+    with pytest.raises(LogFormatError, match="UTF-8"):
+        read_walkway_vr(path)
+
+
+@needs_data
+def test_readme_fit_command_on_the_data_folder_layout(tmp_path, capsys):
+    """``modfit fit ../shared/data/walkway-vr --model walkway-expert`` as the README has it.
+
+    The real folder is detected; the command runs on a copy of its layout
+    (walkway-vr/subjSS/*.data) cut to four trials of one subject, to stay fast.
+    """
+    from modfit.cli.main import main
+    from modfit.formats.detect import detect_format
+
+    assert detect_format(DATA) == "walkway-vr"
+    root = tmp_path / "walkway-vr"
+    (root / "subj31").mkdir(parents=True)
+    for task in "1234":
+        f = sorted((DATA / "subj31").glob(f"31_*_{task}.data"))[0]
+        shutil.copy(f, root / "subj31" / f.name)
+    assert detect_format(root) == "walkway-vr"
+    out = tmp_path / "fits.csv"
+    code = main(["fit", str(root), "--model", "walkway-expert", "--out", str(out),
+                 "--starts", "1", "--no-progress"])
+    assert code == 0, capsys.readouterr().err
+    fits = __import__("pandas").read_csv(out)
+    assert set(fits["condition"]) == {"none", "obst", "targ", "both"}
+    assert fits["error"].isna().all()
