@@ -20,7 +20,7 @@ import pandas as pd
 
 from modfit.errors import LogFormatError
 from modfit.formats.atomic import atomic_write
-from modfit.formats.csv_table import open_text, parse_table
+from modfit.formats.csv_table import parse_table, read_text
 from modfit.formats.log import BehaviourLog, LogMeta
 from modfit.formats.validate import STR_DTYPE, is_info
 
@@ -105,9 +105,9 @@ def read_csv_log(path: str | os.PathLike) -> BehaviourLog:
         names the file's own line and the column).
     """
     path = os.fspath(path)
-    with open_text(path) as f:
-        meta = _read_header(f, path)
-        rest = f.read()
+    f = io.StringIO(read_text(path), newline="")
+    meta = _read_header(f, path)
+    rest = f.read()
     if not rest.strip():
         raise LogFormatError(path, "expected a CSV header line after the metadata", row=3)
     table = parse_table(rest, path, first_line=3, what="table of steps")

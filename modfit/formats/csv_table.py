@@ -45,9 +45,26 @@ class CsvTable:
     header_line: int
 
 
-def open_text(path: str):
-    """Open a text file as UTF-8 (a leading byte-order mark is dropped), keeping line ends."""
-    return open(path, encoding="utf-8-sig", newline="")
+def read_text(path: str) -> str:
+    """A whole text file as UTF-8 (a leading byte-order mark dropped), line ends kept.
+
+    Raises
+    ------
+    modfit.errors.LogFormatError
+        For bytes that are not UTF-8 (naming the line and byte offset).
+    """
+    with open(path, "rb") as f:
+        data = f.read()
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise LogFormatError(
+            path,
+            f"not UTF-8 text: byte {data[exc.start]:#04x} at offset {exc.start} ({exc.reason}); "
+            "save the file as UTF-8",
+            row=line,
+        ) from None
 
 
 def parse_table(text: str, path: str, *, first_line: int = 1, what: str = "CSV table") -> CsvTable:
@@ -126,8 +143,7 @@ def parse_table(text: str, path: str, *, first_line: int = 1, what: str = "CSV t
 
 def read_table(path: str, *, what: str = "CSV table") -> CsvTable:
     """Read a whole CSV file (header on its first non-blank line), see :func:`parse_table`."""
-    with open_text(path) as f:
-        text = f.read()
+    text = read_text(path)
     if not text.strip():
         raise LogFormatError(
             path,

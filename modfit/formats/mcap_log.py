@@ -367,6 +367,8 @@ def read_mcap_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> 
             f"truncated {last} of {total} /steps messages; expected an MCAP footer (the file "
             f"ends early, at byte {size}){detail}"
         )
+        if not rows:
+            raise LogFormatError(path, msg + "; no complete step to keep")
         if not allow_truncated:
             raise LogFormatError(
                 path, msg + f"; to keep the {len(rows)} complete steps: modfit convert "
@@ -379,7 +381,7 @@ def read_mcap_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> 
         raise LogFormatError(
             path, f"the metadata says {n_steps} /steps messages, the file holds {len(rows)}"
         )
-    if not rows and not truncated:
+    if not rows:
         raise LogFormatError(path, "no /steps messages; expected at least one step")
     return BehaviourLog(_frame(rows, columns, meta), meta, path=path, _unit=STEP_UNIT)
 

@@ -30,6 +30,7 @@ import pandas as pd
 
 from modfit.agent.spec import ModuleSpec
 from modfit.errors import LogFormatError
+from modfit.formats.csv_table import read_text
 from modfit.tasks.walkway import OBSTACLE_RADIUS, PATH_WIDTH, TARGET_RADIUS
 from modfit.tasks.walkway_geometry import (
     FOV_HALF_DEG,
@@ -146,11 +147,7 @@ def _short(text: str, n: int = 40) -> str:
 
 def _read_lines(path: Path) -> list[tuple[int, str]]:
     """The non-blank lines of a .data file with their numbers; a cut last line is refused."""
-    try:
-        with open(path, encoding="utf-8-sig", newline="") as fh:
-            text = fh.read()
-    except UnicodeDecodeError as exc:
-        raise LogFormatError(path, f"not a UTF-8 text file ({exc})") from None
+    text = read_text(str(path))
     lines = text.splitlines(keepends=True)
     if lines and lines[-1].strip() and not lines[-1].endswith(("\n", "\r")):
         raise LogFormatError(
