@@ -16,9 +16,10 @@ def register(subparsers) -> None:
         "convert",
         help="convert a behaviour log to canonical CSV or MCAP",
         description=(
-            "Read a behaviour log (canonical CSV or MCAP, bimanual CSV, a folder of "
-            "walkway VR files) and write it as canonical CSV or MCAP, chosen by OUT's "
-            "extension (.csv, .mcap). The output is written atomically."
+            "Read a behaviour log (canonical CSV or MCAP, bimanual CSV, a plain bandit CSV "
+            "with --from bandit-csv, a folder of walkway VR files) and write it as canonical "
+            "CSV or MCAP, chosen by OUT's extension (.csv, .mcap). The output is written "
+            "atomically."
         ),
     )
     p.add_argument("input", metavar="IN", help="input file or folder")
@@ -33,7 +34,8 @@ def register(subparsers) -> None:
     p.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
     p.add_argument(
         "--allow-truncated", action="store_true",
-        help="MCAP input cut off before its footer: keep its complete steps (with a note)",
+        help="MCAP input that ends early (cut off before its footer): keep the steps of its "
+        "complete chunks (with a note); a corrupted file of full length is still refused",
     )
     p.set_defaults(func=run)
 
