@@ -138,7 +138,7 @@ def fit(
     if not datasets:
         raise UserError(
             f"no subject of {log.path} can be fitted with {m.name!r}: "
-            + "; ".join(f"{k}: {v}" for k, v in failed.items())
+            + ("; ".join(f"{k}: {v}" for k, v in failed.items()) or "the log holds no steps")
         )
     if workers > 1 and not hierarchical and len(datasets) > 1:
         result = _fit_in_processes(

@@ -51,3 +51,20 @@ def test_workers_give_the_same_fits_as_one_process():
     two = modfit.fit(log, "bimanual-decomposed", starts=2, progress=False, workers=2)
     assert one.subjects_["loglik"].tolist() == two.subjects_["loglik"].tolist()
     assert one.params_.equals(two.params_)
+
+
+def test_a_log_without_steps_gets_a_reason():
+    log = modfit.simulate_log("bandit", "bandit", n_subjects=1, seed=1)
+    empty = BehaviourLog(log.steps.iloc[:0], log.meta)
+    with pytest.raises(UserError, match="no steps$"):
+        modfit.fit(empty, "bandit", progress=False)
+
+
+def test_a_csv_with_a_header_and_no_rows_gets_a_reason(tmp_path):
+    from modfit.formats import write_log
+
+    path = tmp_path / "log.csv"
+    write_log(modfit.simulate_log("bandit", "bandit", n_subjects=1, seed=1), path)
+    path.write_text("".join(path.read_text().splitlines(keepends=True)[:3]))
+    with pytest.raises(UserError, match="line 3: the header .* no data rows"):
+        modfit.fit(path, "bandit", progress=False)
