@@ -1,8 +1,8 @@
 """Fuzzing the readers: a mutated log reads as a valid log or raises LogFormatError, never else.
 
-Valid CSV and MCAP logs (and a bimanual and a bandit CSV) are cut, have bytes
-flipped, inserted, dropped or duplicated, and have cells, lines or message
-fields dropped or duplicated. Each reader is called directly (not through
+Valid CSV and MCAP logs (and a bimanual CSV, a bandit CSV and a walkway VR
+trial) are cut, have bytes flipped, inserted, dropped or duplicated, and have
+cells, lines or message fields dropped or duplicated. Each reader is called directly (not through
 ``read_log``, whose catch-all would hide a crash). Runs in well under a minute.
 """
 
@@ -24,6 +24,7 @@ from modfit.formats.bandit_csv import read_bandit_csv
 from modfit.formats.bimanual_csv import read_bimanual_csv
 from modfit.formats.csv_log import log_to_csv_text, read_csv_log
 from modfit.formats.mcap_log import read_mcap_log, write_mcap_log
+from modfit.formats.walkway_vr import read_walkway_vr
 
 FUZZ = settings(
     max_examples=150,
@@ -124,7 +125,10 @@ def cell_mutations(draw, text: str) -> str:
             elif op == "blank cell":
                 cells[j] = ""
             else:
-                cells[j] = draw(st.sampled_from(["-1", "1e400", "nan", "x", "2.5", "9999", '"']))
+                cells[j] = draw(st.sampled_from(
+                    ["-1", "1e400", "nan", "x", "2.5", "9999", '"', "99999999999999999999",
+                     " 1", "0x1", "1_0", "True", "\r"]
+                ))
             lines[i] = ",".join(cells)
         if not lines:
             break
@@ -218,6 +222,25 @@ def test_mutated_bandit_csv(tmp_path, data):
     check_outcome(lambda p: read_bandit_csv(p, columns=columns), path)
 
 
+WALKWAY = "".join(
+    f"{t}#{0.1 * t:.1f},{0.2 * t:.1f},{10 * t}#1,1;-1,0.5;#2,2;#0,0;1,0;2,0.5;#2,1\n"
+    for t in range(4)
+)
+
+
+@FUZZ
+@given(data=st.data())
+def test_mutated_walkway_trial(tmp_path, data):
+    if data.draw(st.booleans()):
+        raw = data.draw(byte_mutations(WALKWAY.encode()))
+    else:
+        raw = data.draw(cell_mutations(WALKWAY.replace(";", ",;"))).replace(",;", ";").encode()
+    path = tmp_path / "subj07" / "07_1_4.data"
+    path.parent.mkdir(exist_ok=True)
+    path.write_bytes(raw)
+    check_outcome(read_walkway_vr, path)
+
+
 def test_the_seeds_themselves_read_back(tmp_path):
     mcap_seeds = seed_mcaps()
     for k, log in enumerate(seed_logs()):
@@ -231,6 +254,10 @@ def test_the_seeds_themselves_read_back(tmp_path):
     bandit = read_bandit_csv(io_path(tmp_path, BANDIT), columns={"subject": "id", "choice": "arm",
                                                                    "reward": "win"})
     assert len(bandit) == 16 and pd.api.types.is_integer_dtype(bandit.steps["action"])
+    trial = tmp_path / "subj07" / "07_1_4.data"
+    trial.parent.mkdir()
+    trial.write_text(WALKWAY)
+    assert len(read_walkway_vr(trial)) == 3
 
 
 def io_path(tmp_path, text: str):
