@@ -17,7 +17,12 @@ FITS_COLUMNS = ("subject", "model")
 
 
 def check_fits(
-    log, fits: pd.DataFrame, *, source: str = "the fits", task: str | None = None
+    log,
+    fits: pd.DataFrame,
+    *,
+    source: str = "the fits",
+    task: str | None = None,
+    model: str | None = None,
 ) -> None:
     """Refuse a fits table that is not one, or that was made for another task.
 
@@ -32,6 +37,8 @@ def check_fits(
     task : str, optional
         The task of the log the fits were made on (a FITS.csv's JSON sidecar
         records it), compared with the log's.
+    model : str, optional
+        Check only this model's fits (default: every model in the table).
 
     Raises
     ------
@@ -53,9 +60,11 @@ def check_fits(
             f"{source}: the fits are for another task: they were made on a {task!r} log, "
             f"{log.path} holds a {log.meta.task!r} log"
         )
-    for name in sorted(fits["model"].dropna().astype(str).unique()):
+    names = [model] if model is not None else sorted(fits["model"].dropna().astype(str).unique())
+    for name in names:
+        m = get_model(name)  # an unknown name is refused with the known ones
         try:
-            get_model(name).check_log(log)
+            m.check_log(log)
         except ModelSpecError as exc:
             raise UserError(f"{source}: the fits are for another task: {exc}") from None
 
@@ -97,7 +106,7 @@ def predict(
         Naming the subjects of the log that have no usable fit (they get no
         predictions).
     """
-    check_fits(log, fits, source=source, task=task)
+    check_fits(log, fits, source=source, task=task, model=model)
     names = sorted(fits["model"].dropna().astype(str).unique())
     if model is None:
         if len(names) != 1:

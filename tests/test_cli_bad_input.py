@@ -209,3 +209,10 @@ def test_read_log_turns_a_reader_crash_into_a_log_format_error(tmp_path, monkeyp
         read_log(logs["bandit"])
     assert str(logs["bandit"]) in str(info.value) and "KeyError" in str(info.value)
     assert isinstance(info.value.__cause__, KeyError)
+
+
+def test_predict_with_an_unknown_or_absent_model(tmp_path, capsys, logs):
+    base = ["predict", str(logs["bandit"]), "--fits", str(logs["bandit_fits"])]
+    refused(capsys, [*base, "--model", "bandt"], tmp_path / "p.csv", "bandt")
+    refused(capsys, [*base, "--model", "modular"], tmp_path / "p.csv", "no fits of model",
+            "'modular'")
