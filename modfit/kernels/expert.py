@@ -20,7 +20,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def expert_utilities(w, log_gamma, sign, kappa, D, active_t, costurn, t, out):
     """``U[t, :]`` into ``out``."""
     M = D.shape[1]
@@ -36,7 +36,7 @@ def expert_utilities(w, log_gamma, sign, kappa, D, active_t, costurn, t, out):
                     out[a] += c * np.exp(d * log_gamma[m])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _logsumexp(u):
     m = u[0]
     for a in range(1, u.shape[0]):
@@ -48,7 +48,7 @@ def _logsumexp(u):
     return m + np.log(s)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def expert_step_logp(w, log_gamma, sign, kappa, D, active, costurn, actions, logp_out):
     """Per-step log-probability of the observed actions; returns their sum."""
     T = D.shape[0]
@@ -62,7 +62,7 @@ def expert_step_logp(w, log_gamma, sign, kappa, D, active, costurn, actions, log
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def latent_episode_loglik(w, log_gamma, sign, kappa, D, sets, costurn, actions, episode, n_ep):
     """``L[e, z]``: log-likelihood of episode ``e``'s actions if set ``z`` were active."""
     T = D.shape[0]
@@ -84,7 +84,7 @@ def latent_loglik(L: np.ndarray, log_prior: np.ndarray) -> tuple[float, np.ndarr
     return float(norm.sum()), np.exp(joint - norm[:, None])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def unit_values(next_state, reach, terminal, gamma, tol, max_iter):
     """``Qunit[S, A]`` of one module's discretised MDP by value iteration.
 
@@ -117,7 +117,7 @@ def unit_values(next_state, reach, terminal, gamma, tol, max_iter):
     return Q
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def expert_table_logp(w, sign, kappa, Qunit, states, active, costurn, actions, logp_out):
     """Per-step log-probability with tabular module values ``Qunit[M, S, A]``."""
     T, M = states.shape

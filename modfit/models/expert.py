@@ -37,6 +37,7 @@ import pandas as pd
 
 from modfit.errors import ModelSpecError
 from modfit.kernels import expert as kernels
+from modfit.models.expert_likelihood import ExpertLikelihood, tabular_unit_values
 from modfit.models.parameters import Parameter
 from modfit.models.spec import ModelSpec
 
@@ -277,70 +278,23 @@ class ExpertModel:
     def spec(self, meta=None) -> ModelSpec:
         if meta is None:
             raise ModelSpecError(f"model {self.name!r} needs the log's modules to declare itself")
-        params = self.parameters_for(meta)
-        M = len(self.module_names(meta))
-        sign = np.array([module_sign(m) for m in self.module_names(meta)])
-        latent = self.latent
-        sets_cache: dict = {}
-        vonmises = self.turn_cost == "vonmises"
-
-        def unpack(theta):
-            theta = np.asarray(theta, dtype=float)
-            nu = theta[2 * M + 1] if vonmises else None
-            return theta[:M], np.log(theta[M : 2 * M]), theta[2 * M], nu
-
         tabular = self.values == "value-iteration"
-        if tabular and latent:
+        if tabular and self.latent:
             raise ModelSpecError("value-iteration module values support given active sets only")
-
-        def loglik(theta, data: ExpertData) -> float:
-            w, lg, kappa, nu = unpack(theta)
-            costurn = self.turn_utility(data.turns, nu)
-            if tabular:
-                Qunit = tabular_unit_values(data, np.exp(lg))
-                logp = np.empty(data.n_obs)
-                return kernels.expert_table_logp(
-                    w,
-                    sign,
-                    kappa,
-                    Qunit,
-                    data.tab_states,
-                    data.active,
-                    costurn,
-                    data.actions,
-                    logp,
-                )
-            if not latent:
-                logp = np.empty(data.n_obs)
-                return kernels.expert_step_logp(
-                    w, lg, sign, kappa, data.D, data.active, costurn, data.actions, logp
-                )
-            key = id(data)
-            if key not in sets_cache:
-                sets_cache.clear()
-                sets_cache[key] = self.candidate_sets(data.modules)
-            sets = sets_cache[key]
-            L = kernels.latent_episode_loglik(
-                w,
-                lg,
-                sign,
-                kappa,
-                data.D,
-                sets,
-                costurn,
-                data.actions,
-                data.episode,
-                int(data.episode.max()) + 1,
-            )
-            log_prior = np.full(len(sets), -np.log(len(sets)))
-            return kernels.latent_loglik(L, log_prior)[0]
-
+        likelihood = ExpertLikelihood(
+            sign=np.array([module_sign(m) for m in self.module_names(meta)]),
+            vonmises=self.turn_cost == "vonmises",
+            latent=self.latent,
+            tabular=tabular,
+            candidate_sets=self.candidate_sets,
+        )
         return ModelSpec(
             name=self.name,
-            parameters=params,
-            loglik=loglik,
+            parameters=self.parameters_for(meta),
+            loglik=likelihood.loglik,
             description=self.description,
             n_obs=lambda data: data.n_obs,
+            loglik_grad=likelihood.loglik_grad,
         )
 
     # -- predictions -----------------------------------------------------------
@@ -402,23 +356,6 @@ def _add_module_mdps(data: ExpertData, frame: pd.DataFrame, geo: dict) -> None:
     data.mdp_next = np.stack(nxt)
     data.mdp_reach = np.stack(reach)
     data.mdp_terminal = np.stack(term)
-
-
-def tabular_unit_values(data: ExpertData, gamma: np.ndarray) -> np.ndarray:
-    """``Qunit[M, S, A]`` of each module's MDP at its discount (value iteration)."""
-    return np.stack(
-        [
-            kernels.unit_values(
-                data.mdp_next[m],
-                data.mdp_reach[m],
-                data.mdp_terminal[m],
-                float(gamma[m]),
-                1e-10,
-                2000,
-            )
-            for m in range(len(data.modules))
-        ]
-    )
 
 
 def _utilities(w, g, sign, kappa, D, active, costurn) -> np.ndarray:

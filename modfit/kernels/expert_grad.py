@@ -1,0 +1,227 @@
+"""Compiled log-likelihoods of the expert walkers with their exact gradients, in one pass.
+
+The utility of candidate action ``a`` at step ``t`` is the one of
+:mod:`modfit.kernels.expert`::
+
+    U[t, a] = sum_{m active} w_m * u_m * gamma_m ** D[t, m, a] + kappa * h(turn_a)
+
+with ``h = cos(turn)``, or the von Mises bump ``exp(nu * (cos(turn) - 1))``.
+Its derivatives are
+
+    dU/dw_m     = u_m * gamma_m ** D
+    dU/dgamma_m = w_m * u_m * D * gamma_m ** D / gamma_m
+    dU/dkappa   = h(turn_a)
+    dU/dnu      = kappa * (cos(turn_a) - 1) * h(turn_a)
+
+and a step's log-probability ``log p(a*) = U[a*] - logsumexp(U)`` has the
+derivative ``dU[a*] - sum_a p(a) dU[a]``.
+
+Gradients are over the full parameter vector in declared order
+``(w_1..w_M, gamma_1..gamma_M, kappa[, nu])`` (``P`` entries); ``need[k]``
+says which entries to compute (the others stay 0). ``dcost[a]`` is
+``dh/dnu`` per unit ``kappa``; it is read only when ``P = 2M + 2``.
+
+The latent mixture's gradient is the posterior-weighted sum of each candidate
+set's gradient, episode by episode. With tabular values (value iteration,
+``walkway-expert-vi``) ``dQunit/dgamma`` is carried forward through the
+iterations beside ``Qunit`` (:func:`unit_values_grad`), so it is the exact
+derivative of the values the likelihood uses. The plain-numpy reference of each
+kernel is in :mod:`modfit.kernels.reference.expert_grad`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from modfit.kernels.expert import _logsumexp
+
+
+@njit(cache=True, nogil=True)
+def expert_utilities_grad(
+    w, log_gamma, sign, kappa, D, active_t, costurn, dcost, t, need, out, dout
+):
+    """``U[t, :]`` into ``out`` and ``dU[t, a] / dtheta_k`` into ``dout[a, k]`` (needed k)."""
+    M = D.shape[1]
+    A = D.shape[2]
+    P = need.shape[0]
+    dout[:, :] = 0.0
+    for a in range(A):
+        out[a] = kappa * costurn[a]
+    if need[2 * M]:
+        for a in range(A):
+            dout[a, 2 * M] = costurn[a]
+    if P > 2 * M + 1 and need[2 * M + 1]:
+        for a in range(A):
+            dout[a, 2 * M + 1] = kappa * dcost[a]
+    for m in range(M):
+        if active_t[m]:
+            c = w[m] * sign[m]
+            inv_gamma = np.exp(-log_gamma[m])
+            for a in range(A):
+                d = D[t, m, a]
+                if d == d:  # not NaN
+                    unit = np.exp(d * log_gamma[m])
+                    out[a] += c * unit
+                    if need[m]:
+                        dout[a, m] = sign[m] * unit
+                    if need[M + m]:
+                        dout[a, M + m] = c * d * unit * inv_gamma
+
+
+@njit(cache=True, nogil=True)
+def _accumulate_step(u, du, action, need, prob, grad):
+    """Add one step's ``d log p(action) / dtheta`` to ``grad``; return ``log p(action)``."""
+    A = u.shape[0]
+    lse = _logsumexp(u)
+    for a in range(A):
+        prob[a] = np.exp(u[a] - lse)
+    for k in range(need.shape[0]):
+        if need[k]:
+            expected = 0.0
+            for a in range(A):
+                expected += prob[a] * du[a, k]
+            grad[k] += du[action, k] - expected
+    return u[action] - lse
+
+
+@njit(cache=True, nogil=True)
+def expert_loglik_grad(w, log_gamma, sign, kappa, D, active, costurn, dcost, actions, need):
+    """Log-likelihood of the observed actions (given active sets) and its gradient."""
+    T = D.shape[0]
+    A = D.shape[2]
+    P = need.shape[0]
+    u = np.empty(A)
+    du = np.zeros((A, P))
+    prob = np.empty(A)
+    grad = np.zeros(P)
+    total = 0.0
+    for t in range(T):
+        expert_utilities_grad(
+            w, log_gamma, sign, kappa, D, active[t], costurn, dcost, t, need, u, du
+        )
+        total += _accumulate_step(u, du, actions[t], need, prob, grad)
+    return total, grad
+
+
+@njit(cache=True, nogil=True)
+def latent_loglik_grad(
+    w, log_gamma, sign, kappa, D, sets, costurn, dcost, actions, episode, n_ep, log_prior, need
+):
+    """Marginal log-likelihood over each episode's active set, and its gradient.
+
+    ``ll = sum_e log sum_z prior_z exp(L[e, z])`` with ``L[e, z]`` episode
+    ``e``'s log-likelihood under set ``z``; its gradient is
+    ``sum_e sum_z post[e, z] dL[e, z]``, the posterior computed from the
+    max-shifted joint (stable for very negative ``L``).
+    """
+    T = D.shape[0]
+    A = D.shape[2]
+    Z = sets.shape[0]
+    P = need.shape[0]
+    L = np.zeros((n_ep, Z))
+    dL = np.zeros((n_ep, Z, P))
+    u = np.empty(A)
+    du = np.zeros((A, P))
+    prob = np.empty(A)
+    for z in range(Z):
+        for t in range(T):
+            e = episode[t]
+            expert_utilities_grad(
+                w, log_gamma, sign, kappa, D, sets[z], costurn, dcost, t, need, u, du
+            )
+            L[e, z] += _accumulate_step(u, du, actions[t], need, prob, dL[e, z])
+    total = 0.0
+    grad = np.zeros(P)
+    joint = np.empty(Z)
+    for e in range(n_ep):
+        for z in range(Z):
+            joint[z] = L[e, z] + log_prior[z]
+        norm = _logsumexp(joint)
+        total += norm
+        for z in range(Z):
+            post = np.exp(joint[z] - norm)
+            for k in range(P):
+                grad[k] += post * dL[e, z, k]
+    return total, grad
+
+
+@njit(cache=True, nogil=True)
+def unit_values_grad(next_state, reach, terminal, gamma, tol, max_iter):
+    """``(Qunit[S, A], dQunit/dgamma[S, A])``: value iteration with forward-mode sensitivity.
+
+    The same iterations, order and stopping rule as
+    :func:`modfit.kernels.expert.unit_values` (so ``Qunit`` is identical);
+    ``dQ = (1 - terminal) * (V[next] + gamma * dV[next])`` with ``dV[s]`` the
+    sensitivity of the greedy action (the first maximum), updated beside ``Q``.
+    """
+    S, A = next_state.shape
+    Q = np.zeros((S, A))
+    dQ = np.zeros((S, A))
+    V = np.zeros(S)
+    dV = np.zeros(S)
+    for _ in range(max_iter):
+        delta = 0.0
+        for s in range(S):
+            for a in range(A):
+                q = reach[s, a]
+                dq = 0.0
+                if not terminal[s, a]:
+                    n = next_state[s, a]
+                    q += gamma * V[n]
+                    dq = V[n] + gamma * dV[n]
+                d = abs(q - Q[s, a])
+                if d > delta:
+                    delta = d
+                Q[s, a] = q
+                dQ[s, a] = dq
+        for s in range(S):
+            best = 0
+            for a in range(1, A):
+                if Q[s, a] > Q[s, best]:
+                    best = a
+            V[s] = Q[s, best]
+            dV[s] = dQ[s, best]
+        if delta < tol:
+            break
+    return Q, dQ
+
+
+@njit(cache=True, nogil=True)
+def expert_table_loglik_grad(
+    w, sign, kappa, Qunit, dQunit, states, active, costurn, dcost, actions, need
+):
+    """Log-likelihood with tabular module values ``Qunit[M, S, A]`` and its gradient.
+
+    ``dQunit[m]`` is ``dQunit[m] / dgamma_m`` (read only where ``need``).
+    """
+    T, M = states.shape
+    A = Qunit.shape[2]
+    P = need.shape[0]
+    u = np.empty(A)
+    du = np.zeros((A, P))
+    prob = np.empty(A)
+    grad = np.zeros(P)
+    total = 0.0
+    for t in range(T):
+        du[:, :] = 0.0
+        for a in range(A):
+            u[a] = kappa * costurn[a]
+        if need[2 * M]:
+            for a in range(A):
+                du[a, 2 * M] = costurn[a]
+        if P > 2 * M + 1 and need[2 * M + 1]:
+            for a in range(A):
+                du[a, 2 * M + 1] = kappa * dcost[a]
+        for m in range(M):
+            if active[t, m]:
+                c = w[m] * sign[m]
+                s = states[t, m]
+                for a in range(A):
+                    u[a] += c * Qunit[m, s, a]
+                    if need[m]:
+                        du[a, m] = sign[m] * Qunit[m, s, a]
+                    if need[M + m]:
+                        du[a, M + m] = c * dQunit[m, s, a]
+        total += _accumulate_step(u, du, actions[t], need, prob, grad)
+    return total, grad
