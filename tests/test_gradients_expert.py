@@ -237,6 +237,18 @@ def test_free_params_view_uses_the_exact_gradient():
     assert_gradient_close(grad, fd)
 
 
+@pytest.mark.parametrize("name", ["walkway-expert", "walkway-expert-latent", "walkway-expert-vi"])
+def test_non_finite_parameters_give_a_non_finite_value_not_a_crash(name):
+    model = EXPERT_MODELS[name]
+    spec = model.spec(SimpleNamespace(module_names=MODULES))
+    data = toy_data(12, T=16, tabular=model.values == "value-iteration")
+    theta = spec.defaults.copy()
+    theta[0] = np.nan
+    view = spec.select()
+    ll, grad = view.loglik_grad(theta, data)
+    assert ll == -np.inf and grad.shape == (len(spec.names),)
+
+
 @pytest.mark.skipif(not VR.exists(), reason=f"walkway VR data not found at {VR}")
 @pytest.mark.parametrize("name", ["walkway-expert", "walkway-expert-latent", "walkway-expert-vi"])
 def test_gradient_on_a_real_walkway_subject(name):

@@ -10,6 +10,9 @@ module                     kernels
 ``modfit.kernels.expert``  the expert (non-learning) walkers: utilities,
                            per-step log-probabilities, the latent mixture,
                            value iteration of a module's MDP
+``modfit.kernels.``        the expert walkers' log-likelihoods with their
+``expert_grad``            exact gradients in one pass (forward-mode
+                           through value iteration for ``-vi``)
 =========================  ===============================================
 
 ``modfit.kernels.reference`` mirrors this package file for file: the

@@ -12,6 +12,7 @@ discount's derivative is requested.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -85,7 +86,7 @@ class ExpertLikelihood:
     vonmises: bool = False
     latent: bool = False
     tabular: bool = False
-    candidate_sets: object = None
+    candidate_sets: Callable[[tuple[str, ...]], np.ndarray] | None = None
     _sets: dict = field(default_factory=dict, repr=False)
 
     @property

@@ -1,0 +1,132 @@
+"""Speed of the expert walkers' log-likelihood, alone and with its exact gradient, in one run.
+
+For every expert model on one walkway VR subject (all its steps), prints
+nanoseconds per step of
+
+- the value alone (``spec.loglik``),
+- value + gradient for every parameter, and for the weights only (discounts
+  and kappa held: the convex-check free set),
+- value + gradient by the plain-numpy reference (all parameters),
+
+and the ratios: gradient cost over value cost, the cost of a finite-difference
+gradient (``2k`` extra values, central) over the exact one, and reference over
+compiled. Run: ``python benchmarks/expert_gradients.py`` (``--quick`` for
+shorter timings). :func:`expert_cases` gives the same timed callables to other
+benchmarks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from modfit.kernels.reference import expert_grad as reference
+from modfit.models.expert import EXPERT_MODELS, module_sign
+
+VR = Path(__file__).resolve().parents[2] / "shared" / "data" / "walkway-vr"
+
+
+def per_call(fn: Callable[[], object], min_time: float) -> float:
+    """Seconds per call of ``fn`` (after one warm-up call), timed for at least ``min_time``."""
+    fn()
+    n, t0 = 0, time.perf_counter()
+    while True:
+        fn()
+        n += 1
+        elapsed = time.perf_counter() - t0
+        if elapsed >= min_time:
+            return elapsed / n
+
+
+def _reference_grad(model, spec, data) -> Callable[[np.ndarray], object]:
+    sign = np.array([module_sign(m) for m in data.modules])
+    M = len(data.modules)
+
+    def run(theta):
+        w, g, kappa = theta[:M], theta[M : 2 * M], theta[2 * M]
+        nu = theta[2 * M + 1] if model.turn_cost == "vonmises" else None
+        if model.values == "value-iteration":
+            vi = [
+                reference.unit_values_grad(
+                    data.mdp_next[m], data.mdp_reach[m], data.mdp_terminal[m], g[m],
+                    tol=1e-10, max_iter=2000,
+                )
+                for m in range(M)
+            ]
+            return reference.table_loglik_grad(
+                w, sign, kappa, np.stack([q for q, _ in vi]), np.stack([d for _, d in vi]),
+                data.tab_states, data.active, data.turns, data.actions,
+            )
+        if model.latent:
+            sets = model.candidate_sets(data.modules)
+            return reference.latent_loglik_grad(
+                w, g, sign, kappa, data.D, sets, data.turns, data.actions, data.episode,
+                np.full(len(sets), -np.log(len(sets))), nu,
+            )
+        return reference.loglik_grad(
+            w, g, sign, kappa, data.D, data.active, data.turns, data.actions, nu
+        )
+
+    return run
+
+
+def expert_cases(log_path: Path) -> dict[str, dict]:
+    """Per expert model: ``steps`` and callables ``value``, ``grad_all``, ``grad_weights``,
+    ``reference`` (value + full gradient by the numpy reference), plus ``k_all``/``k_weights``."""
+    from modfit.formats.walkway_vr import read_walkway_vr
+
+    log = read_walkway_vr(log_path)
+    cases = {}
+    for name, model in EXPERT_MODELS.items():
+        spec = model.spec(log.meta)
+        data = model.prepare(log, log.subjects[0])
+        theta = spec.defaults.copy()
+        theta[spec.index("kappa")] = 1.0
+        every = np.arange(len(spec.names), dtype=np.int64)
+        weights = np.array([spec.index(f"w_{m}") for m in data.modules], dtype=np.int64)
+        ref = _reference_grad(model, spec, data)
+        cases[name] = {
+            "steps": data.n_obs,
+            "k_all": len(every),
+            "k_weights": len(weights),
+            "value": lambda spec=spec, data=data, theta=theta: spec.loglik(theta, data),
+            "grad_all": lambda spec=spec, data=data, theta=theta, w=every: spec.loglik_grad(
+                theta, data, w
+            ),
+            "grad_weights": lambda spec=spec, data=data, theta=theta, w=weights: (
+                spec.loglik_grad(theta, data, w)
+            ),
+            "reference": lambda ref=ref, theta=theta: ref(theta),
+        }
+    return cases
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="shorter timings")
+    ap.add_argument("--subject", default="subj31", help="walkway VR subject folder")
+    args = ap.parse_args()
+    if not (VR / args.subject).exists():
+        raise SystemExit(f"walkway VR data not found at {VR / args.subject}")
+    t_min = 0.2 if args.quick else 1.0
+    cases = expert_cases(VR / args.subject)
+    print(f"expert walkers on {args.subject}: ns per step")
+    print(f"{'model':24s} {'steps':>5s} {'value':>8s} {'+grad all':>10s} {'+grad w':>8s} "
+          f"{'ref grad':>10s} {'grad/value':>10s} {'FD/exact':>9s} {'ref/comp':>9s}")
+    for name, c in cases.items():
+        n = c["steps"]
+        tv = per_call(c["value"], t_min) / n * 1e9
+        tg = per_call(c["grad_all"], t_min) / n * 1e9
+        tw = per_call(c["grad_weights"], t_min) / n * 1e9
+        tr = per_call(c["reference"], t_min / 2) / n * 1e9
+        fd = (2 * c["k_all"] + 1) * tv
+        print(f"{name:24s} {n:5d} {tv:8.1f} {tg:10.1f} {tw:8.1f} {tr:10.1f} "
+              f"{tg / tv:10.2f} {fd / tg:9.1f} {tr / tg:9.1f}")
+
+
+if __name__ == "__main__":
+    main()
