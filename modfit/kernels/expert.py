@@ -21,19 +21,38 @@ from numba import njit
 
 
 @njit(cache=True, nogil=True)
-def expert_utilities(w, log_gamma, sign, kappa, D, active_t, costurn, t, out):
-    """``U[t, :]`` into ``out``."""
+def unit_powers(log_gamma, D, active_t, t, unit):
+    """``unit[m, a] = gamma_m ** D[t, m, a]`` for active modules with an object, else 0."""
     M = D.shape[1]
     A = D.shape[2]
+    for m in range(M):
+        for a in range(A):
+            d = D[t, m, a]
+            if active_t[m] and d == d:  # not NaN
+                unit[m, a] = np.exp(d * log_gamma[m])
+            else:
+                unit[m, a] = 0.0
+
+
+@njit(cache=True, nogil=True)
+def utilities_from_units(w, sign, kappa, unit, active_t, costurn, out):
+    """``out[a] = kappa * costurn[a] + sum_{m active} w_m u_m unit[m, a]``."""
+    A = out.shape[0]
     for a in range(A):
         out[a] = kappa * costurn[a]
-    for m in range(M):
+    for m in range(unit.shape[0]):
         if active_t[m]:
             c = w[m] * sign[m]
             for a in range(A):
-                d = D[t, m, a]
-                if d == d:  # not NaN
-                    out[a] += c * np.exp(d * log_gamma[m])
+                out[a] += c * unit[m, a]
+
+
+@njit(cache=True, nogil=True)
+def expert_utilities(w, log_gamma, sign, kappa, D, active_t, costurn, t, out):
+    """``U[t, :]`` into ``out``."""
+    unit = np.empty((D.shape[1], D.shape[2]))
+    unit_powers(log_gamma, D, active_t, t, unit)
+    utilities_from_units(w, sign, kappa, unit, active_t, costurn, out)
 
 
 @njit(cache=True, nogil=True)
@@ -53,9 +72,11 @@ def expert_step_logp(w, log_gamma, sign, kappa, D, active, costurn, actions, log
     """Per-step log-probability of the observed actions; returns their sum."""
     T = D.shape[0]
     u = np.empty(D.shape[2])
+    unit = np.empty((D.shape[1], D.shape[2]))
     total = 0.0
     for t in range(T):
-        expert_utilities(w, log_gamma, sign, kappa, D, active[t], costurn, t, u)
+        unit_powers(log_gamma, D, active[t], t, unit)
+        utilities_from_units(w, sign, kappa, unit, active[t], costurn, u)
         lp = u[actions[t]] - _logsumexp(u)
         logp_out[t] = lp
         total += lp
@@ -64,14 +85,20 @@ def expert_step_logp(w, log_gamma, sign, kappa, D, active, costurn, actions, log
 
 @njit(cache=True, nogil=True)
 def latent_episode_loglik(w, log_gamma, sign, kappa, D, sets, costurn, actions, episode, n_ep):
-    """``L[e, z]``: log-likelihood of episode ``e``'s actions if set ``z`` were active."""
-    T = D.shape[0]
+    """``L[e, z]``: log-likelihood of episode ``e``'s actions if set ``z`` were active.
+
+    Each step's module powers ``gamma ** D`` are computed once and shared by the sets.
+    """
+    T, M, A = D.shape
     Z = sets.shape[0]
     L = np.zeros((n_ep, Z))
-    u = np.empty(D.shape[2])
-    for z in range(Z):
-        for t in range(T):
-            expert_utilities(w, log_gamma, sign, kappa, D, sets[z], costurn, t, u)
+    u = np.empty(A)
+    unit = np.empty((M, A))
+    every = np.ones(M, dtype=np.bool_)
+    for t in range(T):
+        unit_powers(log_gamma, D, every, t, unit)
+        for z in range(Z):
+            utilities_from_units(w, sign, kappa, unit, sets[z], costurn, u)
             L[episode[t], z] += u[actions[t]] - _logsumexp(u)
     return L
 

@@ -34,20 +34,22 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from modfit.kernels.expert import _logsumexp
+from modfit.kernels.expert import _logsumexp, unit_powers, utilities_from_units
 
 
 @njit(cache=True, nogil=True)
-def expert_utilities_grad(
-    w, log_gamma, sign, kappa, D, active_t, costurn, dcost, t, need, out, dout
+def utility_grads_from_units(
+    w, log_gamma, sign, kappa, D, unit, active_t, costurn, dcost, t, need, out, dout
 ):
-    """``U[t, :]`` into ``out`` and ``dU[t, a] / dtheta_k`` into ``dout[a, k]`` (needed k)."""
+    """``U[t, :]`` into ``out`` and ``dU[t, a] / dtheta_k`` into ``dout[a, k]`` (needed k).
+
+    ``unit`` holds the step's ``gamma ** D`` (:func:`modfit.kernels.expert.unit_powers`).
+    """
     M = D.shape[1]
     A = D.shape[2]
     P = need.shape[0]
+    utilities_from_units(w, sign, kappa, unit, active_t, costurn, out)
     dout[:, :] = 0.0
-    for a in range(A):
-        out[a] = kappa * costurn[a]
     if need[2 * M]:
         for a in range(A):
             dout[a, 2 * M] = costurn[a]
@@ -56,49 +58,54 @@ def expert_utilities_grad(
             dout[a, 2 * M + 1] = kappa * dcost[a]
     for m in range(M):
         if active_t[m]:
-            c = w[m] * sign[m]
-            inv_gamma = np.exp(-log_gamma[m])
-            for a in range(A):
-                d = D[t, m, a]
-                if d == d:  # not NaN
-                    unit = np.exp(d * log_gamma[m])
-                    out[a] += c * unit
-                    if need[m]:
-                        dout[a, m] = sign[m] * unit
-                    if need[M + m]:
-                        dout[a, M + m] = c * d * unit * inv_gamma
+            if need[m]:
+                for a in range(A):
+                    dout[a, m] = sign[m] * unit[m, a]
+            if need[M + m]:
+                c = w[m] * sign[m] * np.exp(-log_gamma[m])
+                for a in range(A):
+                    if unit[m, a] != 0.0:
+                        dout[a, M + m] = c * D[t, m, a] * unit[m, a]
 
 
 @njit(cache=True, nogil=True)
 def _accumulate_step(u, du, action, need, prob, grad):
     """Add one step's ``d log p(action) / dtheta`` to ``grad``; return ``log p(action)``."""
     A = u.shape[0]
-    lse = _logsumexp(u)
+    top = u[0]
+    for a in range(1, A):
+        if u[a] > top:
+            top = u[a]
+    total = 0.0
     for a in range(A):
-        prob[a] = np.exp(u[a] - lse)
+        prob[a] = np.exp(u[a] - top)
+        total += prob[a]
+    for a in range(A):
+        prob[a] /= total
     for k in range(need.shape[0]):
         if need[k]:
             expected = 0.0
             for a in range(A):
                 expected += prob[a] * du[a, k]
             grad[k] += du[action, k] - expected
-    return u[action] - lse
+    return u[action] - top - np.log(total)
 
 
 @njit(cache=True, nogil=True)
 def expert_loglik_grad(w, log_gamma, sign, kappa, D, active, costurn, dcost, actions, need):
     """Log-likelihood of the observed actions (given active sets) and its gradient."""
-    T = D.shape[0]
-    A = D.shape[2]
+    T, M, A = D.shape
     P = need.shape[0]
     u = np.empty(A)
+    unit = np.empty((M, A))
     du = np.zeros((A, P))
     prob = np.empty(A)
     grad = np.zeros(P)
     total = 0.0
     for t in range(T):
-        expert_utilities_grad(
-            w, log_gamma, sign, kappa, D, active[t], costurn, dcost, t, need, u, du
+        unit_powers(log_gamma, D, active[t], t, unit)
+        utility_grads_from_units(
+            w, log_gamma, sign, kappa, D, unit, active[t], costurn, dcost, t, need, u, du
         )
         total += _accumulate_step(u, du, actions[t], need, prob, grad)
     return total, grad
@@ -113,22 +120,25 @@ def latent_loglik_grad(
     ``ll = sum_e log sum_z prior_z exp(L[e, z])`` with ``L[e, z]`` episode
     ``e``'s log-likelihood under set ``z``; its gradient is
     ``sum_e sum_z post[e, z] dL[e, z]``, the posterior computed from the
-    max-shifted joint (stable for very negative ``L``).
+    max-shifted joint (stable for very negative ``L``). Each step's powers
+    ``gamma ** D`` are computed once and shared by the sets.
     """
-    T = D.shape[0]
-    A = D.shape[2]
+    T, M, A = D.shape
     Z = sets.shape[0]
     P = need.shape[0]
     L = np.zeros((n_ep, Z))
     dL = np.zeros((n_ep, Z, P))
     u = np.empty(A)
+    unit = np.empty((M, A))
+    every = np.ones(M, dtype=np.bool_)
     du = np.zeros((A, P))
     prob = np.empty(A)
-    for z in range(Z):
-        for t in range(T):
-            e = episode[t]
-            expert_utilities_grad(
-                w, log_gamma, sign, kappa, D, sets[z], costurn, dcost, t, need, u, du
+    for t in range(T):
+        e = episode[t]
+        unit_powers(log_gamma, D, every, t, unit)
+        for z in range(Z):
+            utility_grads_from_units(
+                w, log_gamma, sign, kappa, D, unit, sets[z], costurn, dcost, t, need, u, du
             )
             L[e, z] += _accumulate_step(u, du, actions[t], need, prob, dL[e, z])
     total = 0.0
