@@ -95,6 +95,19 @@ def free_sets(spec) -> list[np.ndarray]:
 SIGN = np.array([module_sign(m) for m in MODULES])
 
 
+def powers(gamma, D) -> np.ndarray:
+    G = np.empty(D.shape)
+    kernels.module_powers(np.log(gamma), D, G)
+    return G
+
+
+def test_module_powers_match_reference():
+    data = toy_data(9)
+    g = np.array([0.3, 0.6, 0.95])
+    expected = np.where(np.isnan(data.D), 0.0, np.power(g[None, :, None], data.D))
+    np.testing.assert_allclose(powers(g, data.D), expected, rtol=1e-14)
+
+
 @pytest.mark.parametrize("nu", [None, 6.0])
 def test_closed_form_kernel_matches_reference(nu):
     data = toy_data(0)
@@ -105,7 +118,8 @@ def test_closed_form_kernel_matches_reference(nu):
     )
     need = np.ones(7 if nu is None else 8, dtype=np.bool_)
     ll, grad = grad_kernels.expert_loglik_grad(
-        w, np.log(g), SIGN, kappa, data.D, data.active, cost, dcost, data.actions, need
+        w, np.log(g), SIGN, kappa, data.D, powers(g, data.D), data.active, cost, dcost,
+        data.actions, need,
     )
     ll_ref, grad_ref = ref.loglik_grad(
         w, g, SIGN, kappa, data.D, data.active, TURNS, data.actions, nu
@@ -122,7 +136,8 @@ def test_closed_form_kernel_matches_reference(nu):
 def test_closed_form_kernel_computes_only_what_is_needed():
     data = toy_data(1)
     w, lg, c = np.array([2.0, 1.5, 3.0]), np.log([0.4, 0.6, 0.8]), np.cos(np.radians(TURNS))
-    args = (w, lg, SIGN, 1.2, data.D, data.active, c, np.zeros(16), data.actions)
+    G = powers(np.exp(lg), data.D)
+    args = (w, lg, SIGN, 1.2, data.D, G, data.active, c, np.zeros(16), data.actions)
     _, full = grad_kernels.expert_loglik_grad(*args, np.ones(7, dtype=np.bool_))
     need = np.array([0, 1, 0, 1, 0, 0, 1], dtype=np.bool_)
     _, part = grad_kernels.expert_loglik_grad(*args, need)
@@ -137,8 +152,8 @@ def test_latent_kernel_matches_reference():
     log_prior = np.log(np.array([0.1, 0.2, 0.3, 0.4]))
     c = np.cos(np.radians(TURNS))
     ll, grad = grad_kernels.latent_loglik_grad(
-        w, np.log(g), SIGN, kappa, data.D, sets, c, np.zeros(16), data.actions,
-        data.episode, 4, log_prior, np.ones(7, dtype=np.bool_),
+        w, np.log(g), SIGN, kappa, data.D, powers(g, data.D), sets, c, np.zeros(16),
+        data.actions, data.episode, 4, log_prior, np.ones(7, dtype=np.bool_),
     )
     ll_ref, grad_ref = ref.latent_loglik_grad(
         w, g, SIGN, kappa, data.D, sets, TURNS, data.actions, data.episode, log_prior
@@ -153,8 +168,9 @@ def test_latent_gradient_is_stable_when_one_set_dominates():
     w, lg = np.array([400.0, 300.0, 500.0]), np.log([0.4, 0.6, 0.8])
     sets = EXPERT_MODELS["walkway-expert-latent"].candidate_sets(MODULES)
     ll, grad = grad_kernels.latent_loglik_grad(
-        w, lg, SIGN, 1.0, data.D, sets, np.cos(np.radians(TURNS)), np.zeros(16), data.actions,
-        data.episode, 4, np.full(4, -np.log(4)), np.ones(7, dtype=np.bool_),
+        w, lg, SIGN, 1.0, data.D, powers(np.exp(lg), data.D), sets, np.cos(np.radians(TURNS)),
+        np.zeros(16), data.actions, data.episode, 4, np.full(4, -np.log(4)),
+        np.ones(7, dtype=np.bool_),
     )
     assert ll < -1e3 and np.isfinite(grad).all()
 
@@ -203,6 +219,8 @@ def test_gradient_kernels_release_the_gil():
         grad_kernels.latent_loglik_grad,
         grad_kernels.unit_values_grad,
         grad_kernels.expert_table_loglik_grad,
+        kernels.module_powers,
+        kernels.powers_step_logp,
         kernels.expert_step_logp,
         kernels.unit_values,
     ):
@@ -262,3 +280,39 @@ def test_gradient_on_a_real_walkway_subject(name):
     which = np.arange(len(spec.names), dtype=np.int64)
     _, grad = spec.loglik_grad(theta, data, which)
     assert_gradient_close(grad, central_difference(lambda x: spec.loglik(x, data), theta, which))
+
+
+@pytest.mark.parametrize("name", ["walkway-expert", "walkway-expert-latent", "walkway-expert-vi"])
+def test_cached_intermediates_follow_the_parameters(name):
+    import dataclasses
+    import pickle
+
+    model = EXPERT_MODELS[name]
+    spec = model.spec(SimpleNamespace(module_names=MODULES))
+    tabular = model.values == "value-iteration"
+    data = toy_data(13, T=24, tabular=tabular)
+    rng = np.random.default_rng(13)
+    thetas = [random_theta(spec, rng) for _ in range(2)]
+    every = np.arange(len(spec.names), dtype=np.int64)
+    weights = np.arange(3, dtype=np.int64)
+    # value at theta 0, gradient at theta 1, value and full gradient at theta 0 again
+    calls = [(thetas[0], None), (thetas[1], every), (thetas[0], weights), (thetas[0], every)]
+    for theta, which in calls:
+        fresh = toy_data(13, T=24, tabular=tabular)
+        if which is None:
+            assert spec.loglik(theta, data) == spec.loglik(theta, fresh)
+        else:
+            ll, g = spec.loglik_grad(theta, data, which)
+            ll_fresh, g_fresh = spec.loglik_grad(theta, fresh, which)
+            assert ll == ll_fresh
+            np.testing.assert_array_equal(g, g_fresh)
+    assert data.cache
+    # a subset of the steps starts with its own cache; a pickled copy carries none
+    half = dataclasses.replace(data, D=np.ascontiguousarray(data.D[:12]),
+                               active=data.active[:12], actions=data.actions[:12],
+                               episode=data.episode[:12], instructed=data.instructed[:12])
+    if tabular:
+        half.tab_states = data.tab_states[:12]
+    assert not half.cache
+    assert spec.loglik(thetas[0], half) < 0
+    assert not pickle.loads(pickle.dumps(data)).cache

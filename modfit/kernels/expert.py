@@ -12,6 +12,11 @@ or the von Mises bump ``exp(nu * (cos(turn_a) - 1))`` of ``walkway-expert-vm``.
 ``P(a) = softmax(U)``: the temperature is fixed at 1, so weights are in units of the temperature
 (the identifiability convention). The plain-Python reference of each kernel is
 in :mod:`modfit.kernels.reference.expert`.
+
+The likelihood kernels read the module powers ``G = gamma ** D`` computed once
+per parameter vector by :func:`module_powers` (``powers_*``), so a caller that
+holds the discounts fixed can reuse them; ``expert_step_logp`` and
+``latent_episode_loglik`` compute them first.
 """
 
 from __future__ import annotations
@@ -21,38 +26,35 @@ from numba import njit
 
 
 @njit(cache=True, nogil=True)
-def unit_powers(log_gamma, D, active_t, t, unit):
-    """``unit[m, a] = gamma_m ** D[t, m, a]`` for active modules with an object, else 0."""
-    M = D.shape[1]
-    A = D.shape[2]
-    for m in range(M):
-        for a in range(A):
-            d = D[t, m, a]
-            if active_t[m] and d == d:  # not NaN
-                unit[m, a] = np.exp(d * log_gamma[m])
-            else:
-                unit[m, a] = 0.0
+def module_powers(log_gamma, D, G):
+    """``G[t, m, a] = gamma_m ** D[t, m, a]``, 0 where the module has no object (NaN)."""
+    T, M, A = D.shape
+    for t in range(T):
+        for m in range(M):
+            for a in range(A):
+                d = D[t, m, a]
+                G[t, m, a] = np.exp(d * log_gamma[m]) if d == d else 0.0
 
 
 @njit(cache=True, nogil=True)
-def utilities_from_units(w, sign, kappa, unit, active_t, costurn, out):
-    """``out[a] = kappa * costurn[a] + sum_{m active} w_m u_m unit[m, a]``."""
+def utilities_at(w, sign, kappa, G, t, active_t, costurn, out):
+    """``out[a] = kappa * costurn[a] + sum_{m active} w_m u_m G[t, m, a]``."""
     A = out.shape[0]
     for a in range(A):
         out[a] = kappa * costurn[a]
-    for m in range(unit.shape[0]):
+    for m in range(G.shape[1]):
         if active_t[m]:
             c = w[m] * sign[m]
             for a in range(A):
-                out[a] += c * unit[m, a]
+                out[a] += c * G[t, m, a]
 
 
 @njit(cache=True, nogil=True)
 def expert_utilities(w, log_gamma, sign, kappa, D, active_t, costurn, t, out):
-    """``U[t, :]`` into ``out``."""
-    unit = np.empty((D.shape[1], D.shape[2]))
-    unit_powers(log_gamma, D, active_t, t, unit)
-    utilities_from_units(w, sign, kappa, unit, active_t, costurn, out)
+    """``U[t, :]`` into ``out`` (one step, as the simulator needs it)."""
+    G = np.empty((1, D.shape[1], D.shape[2]))
+    module_powers(log_gamma, D[t : t + 1], G)
+    utilities_at(w, sign, kappa, G, 0, active_t, costurn, out)
 
 
 @njit(cache=True, nogil=True)
@@ -68,15 +70,13 @@ def _logsumexp(u):
 
 
 @njit(cache=True, nogil=True)
-def expert_step_logp(w, log_gamma, sign, kappa, D, active, costurn, actions, logp_out):
-    """Per-step log-probability of the observed actions; returns their sum."""
-    T = D.shape[0]
-    u = np.empty(D.shape[2])
-    unit = np.empty((D.shape[1], D.shape[2]))
+def powers_step_logp(w, sign, kappa, G, active, costurn, actions, logp_out):
+    """Per-step log-probability of the observed actions from the powers ``G``; their sum."""
+    T = G.shape[0]
+    u = np.empty(G.shape[2])
     total = 0.0
     for t in range(T):
-        unit_powers(log_gamma, D, active[t], t, unit)
-        utilities_from_units(w, sign, kappa, unit, active[t], costurn, u)
+        utilities_at(w, sign, kappa, G, t, active[t], costurn, u)
         lp = u[actions[t]] - _logsumexp(u)
         logp_out[t] = lp
         total += lp
@@ -84,23 +84,33 @@ def expert_step_logp(w, log_gamma, sign, kappa, D, active, costurn, actions, log
 
 
 @njit(cache=True, nogil=True)
-def latent_episode_loglik(w, log_gamma, sign, kappa, D, sets, costurn, actions, episode, n_ep):
-    """``L[e, z]``: log-likelihood of episode ``e``'s actions if set ``z`` were active.
+def expert_step_logp(w, log_gamma, sign, kappa, D, active, costurn, actions, logp_out):
+    """Per-step log-probability of the observed actions; returns their sum."""
+    G = np.empty(D.shape)
+    module_powers(log_gamma, D, G)
+    return powers_step_logp(w, sign, kappa, G, active, costurn, actions, logp_out)
 
-    Each step's module powers ``gamma ** D`` are computed once and shared by the sets.
-    """
-    T, M, A = D.shape
+
+@njit(cache=True, nogil=True)
+def powers_episode_loglik(w, sign, kappa, G, sets, costurn, actions, episode, n_ep):
+    """``L[e, z]``: log-likelihood of episode ``e``'s actions if set ``z`` were active."""
+    T = G.shape[0]
     Z = sets.shape[0]
     L = np.zeros((n_ep, Z))
-    u = np.empty(A)
-    unit = np.empty((M, A))
-    every = np.ones(M, dtype=np.bool_)
-    for t in range(T):
-        unit_powers(log_gamma, D, every, t, unit)
-        for z in range(Z):
-            utilities_from_units(w, sign, kappa, unit, sets[z], costurn, u)
+    u = np.empty(G.shape[2])
+    for z in range(Z):
+        for t in range(T):
+            utilities_at(w, sign, kappa, G, t, sets[z], costurn, u)
             L[episode[t], z] += u[actions[t]] - _logsumexp(u)
     return L
+
+
+@njit(cache=True, nogil=True)
+def latent_episode_loglik(w, log_gamma, sign, kappa, D, sets, costurn, actions, episode, n_ep):
+    """``L[e, z]`` from the distances (see :func:`powers_episode_loglik`)."""
+    G = np.empty(D.shape)
+    module_powers(log_gamma, D, G)
+    return powers_episode_loglik(w, sign, kappa, G, sets, costurn, actions, episode, n_ep)
 
 
 def latent_loglik(L: np.ndarray, log_prior: np.ndarray) -> tuple[float, np.ndarray]:

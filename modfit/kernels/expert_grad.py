@@ -34,21 +34,21 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from modfit.kernels.expert import _logsumexp, unit_powers, utilities_from_units
+from modfit.kernels.expert import _logsumexp, utilities_at
 
 
 @njit(cache=True, nogil=True)
-def utility_grads_from_units(
-    w, log_gamma, sign, kappa, D, unit, active_t, costurn, dcost, t, need, out, dout
+def utility_grads_at(
+    w, log_gamma, sign, kappa, D, G, t, active_t, costurn, dcost, need, out, dout
 ):
     """``U[t, :]`` into ``out`` and ``dU[t, a] / dtheta_k`` into ``dout[a, k]`` (needed k).
 
-    ``unit`` holds the step's ``gamma ** D`` (:func:`modfit.kernels.expert.unit_powers`).
+    ``G`` holds the powers ``gamma ** D`` (:func:`modfit.kernels.expert.module_powers`).
     """
     M = D.shape[1]
     A = D.shape[2]
     P = need.shape[0]
-    utilities_from_units(w, sign, kappa, unit, active_t, costurn, out)
+    utilities_at(w, sign, kappa, G, t, active_t, costurn, out)
     dout[:, :] = 0.0
     if need[2 * M]:
         for a in range(A):
@@ -60,12 +60,12 @@ def utility_grads_from_units(
         if active_t[m]:
             if need[m]:
                 for a in range(A):
-                    dout[a, m] = sign[m] * unit[m, a]
+                    dout[a, m] = sign[m] * G[t, m, a]
             if need[M + m]:
                 c = w[m] * sign[m] * np.exp(-log_gamma[m])
                 for a in range(A):
-                    if unit[m, a] != 0.0:
-                        dout[a, M + m] = c * D[t, m, a] * unit[m, a]
+                    if G[t, m, a] != 0.0:
+                        dout[a, M + m] = c * D[t, m, a] * G[t, m, a]
 
 
 @njit(cache=True, nogil=True)
@@ -92,20 +92,18 @@ def _accumulate_step(u, du, action, need, prob, grad):
 
 
 @njit(cache=True, nogil=True)
-def expert_loglik_grad(w, log_gamma, sign, kappa, D, active, costurn, dcost, actions, need):
+def expert_loglik_grad(w, log_gamma, sign, kappa, D, G, active, costurn, dcost, actions, need):
     """Log-likelihood of the observed actions (given active sets) and its gradient."""
     T, M, A = D.shape
     P = need.shape[0]
     u = np.empty(A)
-    unit = np.empty((M, A))
     du = np.zeros((A, P))
     prob = np.empty(A)
     grad = np.zeros(P)
     total = 0.0
     for t in range(T):
-        unit_powers(log_gamma, D, active[t], t, unit)
-        utility_grads_from_units(
-            w, log_gamma, sign, kappa, D, unit, active[t], costurn, dcost, t, need, u, du
+        utility_grads_at(
+            w, log_gamma, sign, kappa, D, G, t, active[t], costurn, dcost, need, u, du
         )
         total += _accumulate_step(u, du, actions[t], need, prob, grad)
     return total, grad
@@ -113,15 +111,15 @@ def expert_loglik_grad(w, log_gamma, sign, kappa, D, active, costurn, dcost, act
 
 @njit(cache=True, nogil=True)
 def latent_loglik_grad(
-    w, log_gamma, sign, kappa, D, sets, costurn, dcost, actions, episode, n_ep, log_prior, need
+    w, log_gamma, sign, kappa, D, G, sets, costurn, dcost, actions, episode, n_ep, log_prior,
+    need,
 ):
     """Marginal log-likelihood over each episode's active set, and its gradient.
 
     ``ll = sum_e log sum_z prior_z exp(L[e, z])`` with ``L[e, z]`` episode
     ``e``'s log-likelihood under set ``z``; its gradient is
     ``sum_e sum_z post[e, z] dL[e, z]``, the posterior computed from the
-    max-shifted joint (stable for very negative ``L``). Each step's powers
-    ``gamma ** D`` are computed once and shared by the sets.
+    max-shifted joint (stable for very negative ``L``).
     """
     T, M, A = D.shape
     Z = sets.shape[0]
@@ -129,16 +127,13 @@ def latent_loglik_grad(
     L = np.zeros((n_ep, Z))
     dL = np.zeros((n_ep, Z, P))
     u = np.empty(A)
-    unit = np.empty((M, A))
-    every = np.ones(M, dtype=np.bool_)
     du = np.zeros((A, P))
     prob = np.empty(A)
-    for t in range(T):
-        e = episode[t]
-        unit_powers(log_gamma, D, every, t, unit)
-        for z in range(Z):
-            utility_grads_from_units(
-                w, log_gamma, sign, kappa, D, unit, sets[z], costurn, dcost, t, need, u, du
+    for z in range(Z):
+        for t in range(T):
+            e = episode[t]
+            utility_grads_at(
+                w, log_gamma, sign, kappa, D, G, t, sets[z], costurn, dcost, need, u, du
             )
             L[e, z] += _accumulate_step(u, du, actions[t], need, prob, dL[e, z])
     total = 0.0

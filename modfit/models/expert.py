@@ -104,6 +104,9 @@ class ExpertData:
     mdp_next: np.ndarray | None = field(default=None, repr=False)
     mdp_reach: np.ndarray | None = field(default=None, repr=False)
     mdp_terminal: np.ndarray | None = field(default=None, repr=False)
+    # the likelihood's intermediates at their last parameters: fresh in every new
+    # ExpertData (also from dataclasses.replace), not pickled; arrays are read-only once prepared
+    cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def n_obs(self) -> int:
@@ -111,6 +114,9 @@ class ExpertData:
 
     def episode_index(self) -> np.ndarray:
         return self.episode
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "cache": {}}
 
 
 def geometry_settings(meta) -> dict:

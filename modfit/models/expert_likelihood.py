@@ -30,36 +30,50 @@ VI_MAX_ITER = 2000
 
 def tabular_unit_values(data: ExpertData, gamma: np.ndarray) -> np.ndarray:
     """``Qunit[M, S, A]`` of each module's MDP at its discount (value iteration)."""
-    return np.stack(
-        [
-            kernels.unit_values(
-                data.mdp_next[m],
-                data.mdp_reach[m],
-                data.mdp_terminal[m],
-                float(gamma[m]),
-                VI_TOL,
-                VI_MAX_ITER,
-            )
-            for m in range(len(data.modules))
-        ]
-    )
+    return tabular_unit_values_grad(data, gamma, np.zeros(len(data.modules), dtype=bool))[0]
 
 
 def tabular_unit_values_grad(
     data: ExpertData, gamma: np.ndarray, need_gamma: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``(Qunit, dQunit/dgamma)``, each ``[M, S, A]``; zero sensitivity where not needed."""
+    """``(Qunit, dQunit/dgamma)``, each ``[M, S, A]``; zero sensitivity where not needed.
+
+    Each module's result is kept in ``data.cache`` for its last discount, so a
+    module whose discount did not change (held, or unchanged between calls) is
+    not iterated again.
+    """
     Q, dQ = [], []
     for m in range(len(data.modules)):
-        args = (data.mdp_next[m], data.mdp_reach[m], data.mdp_terminal[m], float(gamma[m]))
-        if need_gamma[m]:
-            q, dq = grad_kernels.unit_values_grad(*args, VI_TOL, VI_MAX_ITER)
+        g, with_grad = float(gamma[m]), bool(need_gamma[m])
+        hit = data.cache.get(("unit_values", m))
+        if hit is not None and hit[0] == g and (hit[2] is not None or not with_grad):
+            q, dq = hit[1], hit[2]
         else:
-            q = kernels.unit_values(*args, VI_TOL, VI_MAX_ITER)
-            dq = np.zeros_like(q)
+            args = (data.mdp_next[m], data.mdp_reach[m], data.mdp_terminal[m], g)
+            if with_grad:
+                q, dq = grad_kernels.unit_values_grad(*args, VI_TOL, VI_MAX_ITER)
+            else:
+                q, dq = kernels.unit_values(*args, VI_TOL, VI_MAX_ITER), None
+            data.cache[("unit_values", m)] = (g, q, dq)
         Q.append(q)
-        dQ.append(dq)
+        dQ.append(dq if with_grad else np.zeros_like(q))
     return np.stack(Q), np.stack(dQ)
+
+
+def module_powers(data: ExpertData, log_gamma: np.ndarray) -> np.ndarray:
+    """``G[T, M, A] = gamma ** D`` (0 where no object), kept in ``data.cache`` for its discounts.
+
+    Computing the powers is most of a closed-form evaluation; fits that hold
+    the discounts (or calls at the same discounts) reuse them.
+    """
+    key = log_gamma.tobytes()
+    hit = data.cache.get("powers")
+    if hit is not None and hit[0] == key and hit[2] is data.D:
+        return hit[1]
+    G = np.empty(data.D.shape)
+    kernels.module_powers(log_gamma, data.D, G)
+    data.cache["powers"] = (key, G, data.D)  # one assignment: safe for threads sharing data
+    return G
 
 
 @dataclass(frozen=True, eq=False)
@@ -121,21 +135,21 @@ class ExpertLikelihood:
         """Log-likelihood of one subject's steps at the full natural-scale ``theta``."""
         w, lg, kappa, nu = self.unpack(theta)
         costurn, _ = self.turn_terms(data.turns, nu)
+        logp = np.empty(data.n_obs)
         if self.tabular:
             Qunit = tabular_unit_values(data, np.exp(lg))
-            logp = np.empty(data.n_obs)
             return kernels.expert_table_logp(
                 w, self.sign, kappa, Qunit, data.tab_states, data.active, costurn,
                 data.actions, logp,
             )
+        G = module_powers(data, lg)
         if not self.latent:
-            logp = np.empty(data.n_obs)
-            return kernels.expert_step_logp(
-                w, lg, self.sign, kappa, data.D, data.active, costurn, data.actions, logp
+            return kernels.powers_step_logp(
+                w, self.sign, kappa, G, data.active, costurn, data.actions, logp
             )
         sets = self.sets_for(data.modules)
-        L = kernels.latent_episode_loglik(
-            w, lg, self.sign, kappa, data.D, sets, costurn, data.actions, data.episode,
+        L = kernels.powers_episode_loglik(
+            w, self.sign, kappa, G, sets, costurn, data.actions, data.episode,
             int(data.episode.max()) + 1,
         )
         return kernels.latent_loglik(L, np.full(len(sets), -np.log(len(sets))))[0]
@@ -156,14 +170,17 @@ class ExpertLikelihood:
                 w, self.sign, kappa, Qunit, dQunit, data.tab_states, data.active, costurn,
                 dcost, data.actions, need,
             )
-        elif not self.latent:
+            return float(ll), g[which]
+        G = module_powers(data, lg)
+        if not self.latent:
             ll, g = grad_kernels.expert_loglik_grad(
-                w, lg, self.sign, kappa, data.D, data.active, costurn, dcost, data.actions, need
+                w, lg, self.sign, kappa, data.D, G, data.active, costurn, dcost, data.actions,
+                need,
             )
         else:
             sets = self.sets_for(data.modules)
             ll, g = grad_kernels.latent_loglik_grad(
-                w, lg, self.sign, kappa, data.D, sets, costurn, dcost, data.actions,
+                w, lg, self.sign, kappa, data.D, G, sets, costurn, dcost, data.actions,
                 data.episode, int(data.episode.max()) + 1,
                 np.full(len(sets), -np.log(len(sets))), need,
             )
