@@ -1,18 +1,21 @@
 """Speed of the expert walkers' log-likelihood, alone and with its exact gradient, in one run.
 
 For every expert model on one walkway VR subject (all its steps), prints
-nanoseconds per step of
+nanoseconds per step (thread CPU time, so that other processes on the machine
+disturb the figures less) of
 
-- the value alone (``spec.loglik``),
-- value + gradient for every parameter, and for the weights only (discounts
-  and kappa held: the convex-check free set),
-- value + gradient by the plain-numpy reference (all parameters),
+- ``value``: the value alone (``spec.loglik``), every parameter changing
+  between calls (no cached intermediates reused);
+- ``+grad``: value + gradient for every parameter, likewise;
+- ``held``: value + gradient for the weights and kappa with the discounts held
+  (the convex-check free set), which reuses the cached ``gamma ** D`` (or
+  ``Qunit``);
+- ``ref``: value + full gradient by the plain-numpy reference;
 
-and the ratios: gradient cost over value cost, the cost of a finite-difference
-gradient (``2k`` extra values, central) over the exact one, and reference over
-compiled. Run: ``python benchmarks/expert_gradients.py`` (``--quick`` for
-shorter timings). :func:`expert_cases` gives the same timed callables to other
-benchmarks.
+and the ratios: exact gradient over value, a central finite-difference gradient
+(``2k + 1`` values) over the exact one, and reference over compiled. Run:
+``python benchmarks/expert_gradients.py`` (``--quick`` for shorter timings).
+:func:`expert_cases` gives the same timed callables to other benchmarks.
 """
 
 from __future__ import annotations
@@ -33,11 +36,11 @@ VR = Path(__file__).resolve().parents[2] / "shared" / "data" / "walkway-vr"
 def per_call(fn: Callable[[], object], min_time: float) -> float:
     """Seconds per call of ``fn`` (after one warm-up call), timed for at least ``min_time``."""
     fn()
-    n, t0 = 0, time.perf_counter()
+    n, t0 = 0, time.thread_time()
     while True:
         fn()
         n += 1
-        elapsed = time.perf_counter() - t0
+        elapsed = time.thread_time() - t0
         if elapsed >= min_time:
             return elapsed / n
 
@@ -74,9 +77,20 @@ def _reference_grad(model, spec, data) -> Callable[[np.ndarray], object]:
     return run
 
 
+def _alternating(f: Callable[[np.ndarray], object], thetas: list[np.ndarray]):
+    state = {"i": 0}
+
+    def call():
+        state["i"] ^= 1
+        return f(thetas[state["i"]])
+
+    return call
+
+
 def expert_cases(log_path: Path) -> dict[str, dict]:
-    """Per expert model: ``steps`` and callables ``value``, ``grad_all``, ``grad_weights``,
-    ``reference`` (value + full gradient by the numpy reference), plus ``k_all``/``k_weights``."""
+    """Per expert model: ``steps``, ``k`` (parameters) and callables ``value``, ``grad``,
+    ``held`` and ``reference`` (see the module docstring), each alternating between two
+    parameter vectors."""
     from modfit.formats.walkway_vr import read_walkway_vr
 
     log = read_walkway_vr(log_path)
@@ -84,23 +98,26 @@ def expert_cases(log_path: Path) -> dict[str, dict]:
     for name, model in EXPERT_MODELS.items():
         spec = model.spec(log.meta)
         data = model.prepare(log, log.subjects[0])
-        theta = spec.defaults.copy()
-        theta[spec.index("kappa")] = 1.0
         every = np.arange(len(spec.names), dtype=np.int64)
-        weights = np.array([spec.index(f"w_{m}") for m in data.modules], dtype=np.int64)
-        ref = _reference_grad(model, spec, data)
+        held = np.array(
+            [i for i, n in enumerate(spec.names) if not n.startswith("gamma_")], dtype=np.int64
+        )
+        base = spec.defaults.copy()
+        base[spec.index("kappa")] = 1.0
+        moved = base * 1.1  # every parameter changes
+        moved_held = base.copy()
+        moved_held[held] *= 1.1  # the discounts stay
         cases[name] = {
             "steps": data.n_obs,
-            "k_all": len(every),
-            "k_weights": len(weights),
-            "value": lambda spec=spec, data=data, theta=theta: spec.loglik(theta, data),
-            "grad_all": lambda spec=spec, data=data, theta=theta, w=every: spec.loglik_grad(
-                theta, data, w
+            "k": len(every),
+            "value": _alternating(lambda x, s=spec, d=data: s.loglik(x, d), [base, moved]),
+            "grad": _alternating(
+                lambda x, s=spec, d=data, e=every: s.loglik_grad(x, d, e), [base, moved]
             ),
-            "grad_weights": lambda spec=spec, data=data, theta=theta, w=weights: (
-                spec.loglik_grad(theta, data, w)
+            "held": _alternating(
+                lambda x, s=spec, d=data, h=held: s.loglik_grad(x, d, h), [base, moved_held]
             ),
-            "reference": lambda ref=ref, theta=theta: ref(theta),
+            "reference": _alternating(_reference_grad(model, spec, data), [base, moved]),
         }
     return cases
 
@@ -114,17 +131,17 @@ def main() -> None:
         raise SystemExit(f"walkway VR data not found at {VR / args.subject}")
     t_min = 0.2 if args.quick else 1.0
     cases = expert_cases(VR / args.subject)
-    print(f"expert walkers on {args.subject}: ns per step")
-    print(f"{'model':24s} {'steps':>5s} {'value':>8s} {'+grad all':>10s} {'+grad w':>8s} "
-          f"{'ref grad':>10s} {'grad/value':>10s} {'FD/exact':>9s} {'ref/comp':>9s}")
+    print(f"expert walkers on {args.subject}: CPU ns per step")
+    print(f"{'model':24s} {'steps':>5s} {'value':>8s} {'+grad':>8s} {'held':>8s} "
+          f"{'ref':>9s} {'grad/value':>10s} {'FD/exact':>9s} {'ref/comp':>9s}")
     for name, c in cases.items():
         n = c["steps"]
         tv = per_call(c["value"], t_min) / n * 1e9
-        tg = per_call(c["grad_all"], t_min) / n * 1e9
-        tw = per_call(c["grad_weights"], t_min) / n * 1e9
+        tg = per_call(c["grad"], t_min) / n * 1e9
+        th = per_call(c["held"], t_min) / n * 1e9
         tr = per_call(c["reference"], t_min / 2) / n * 1e9
-        fd = (2 * c["k_all"] + 1) * tv
-        print(f"{name:24s} {n:5d} {tv:8.1f} {tg:10.1f} {tw:8.1f} {tr:10.1f} "
+        fd = (2 * c["k"] + 1) * tv
+        print(f"{name:24s} {n:5d} {tv:8.1f} {tg:8.1f} {th:8.1f} {tr:9.1f} "
               f"{tg / tv:10.2f} {fd / tg:9.1f} {tr / tg:9.1f}")
 
 

@@ -19,7 +19,9 @@ derivative ``dU[a*] - sum_a p(a) dU[a]``.
 Gradients are over the full parameter vector in declared order
 ``(w_1..w_M, gamma_1..gamma_M, kappa[, nu])`` (``P`` entries); ``need[k]``
 says which entries to compute (the others stay 0). ``dcost[a]`` is
-``dh/dnu`` per unit ``kappa``; it is read only when ``P = 2M + 2``.
+``dh/dnu`` per unit ``kappa``; it is read only when ``P = 2M + 2``. The
+closed-form kernels read the powers ``G = gamma ** D`` from
+:func:`modfit.kernels.expert.module_powers` beside the distances ``D``.
 
 The latent mixture's gradient is the posterior-weighted sum of each candidate
 set's gradient, episode by episode. With tabular values (value iteration,
