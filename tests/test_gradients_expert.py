@@ -268,7 +268,9 @@ def test_non_finite_parameters_give_a_non_finite_value_not_a_crash(name):
 
 
 @pytest.mark.skipif(not VR.exists(), reason=f"walkway VR data not found at {VR}")
-@pytest.mark.parametrize("name", ["walkway-expert", "walkway-expert-latent", "walkway-expert-vi"])
+@pytest.mark.parametrize(
+    "name", ["walkway-expert", "walkway-expert-vm", "walkway-expert-latent", "walkway-expert-vi"]
+)
 def test_gradient_on_a_real_walkway_subject(name):
     from modfit.formats.walkway_vr import read_walkway_vr
 
