@@ -155,21 +155,27 @@ def unit_values(next_state, reach, terminal, gamma, tol, max_iter):
 
 
 @njit(cache=True, nogil=True)
+def table_utilities_at(w, sign, kappa, Qunit, states, t, active_t, costurn, out):
+    """``out[a] = kappa * costurn[a] + sum_{m active} w_m u_m Qunit[m, states[t, m], a]``."""
+    A = out.shape[0]
+    for a in range(A):
+        out[a] = kappa * costurn[a]
+    for m in range(states.shape[1]):
+        if active_t[m]:
+            c = w[m] * sign[m]
+            s = states[t, m]
+            for a in range(A):
+                out[a] += c * Qunit[m, s, a]
+
+
+@njit(cache=True, nogil=True)
 def expert_table_logp(w, sign, kappa, Qunit, states, active, costurn, actions, logp_out):
     """Per-step log-probability with tabular module values ``Qunit[M, S, A]``."""
-    T, M = states.shape
-    A = Qunit.shape[2]
-    u = np.empty(A)
+    T = states.shape[0]
+    u = np.empty(Qunit.shape[2])
     total = 0.0
     for t in range(T):
-        for a in range(A):
-            u[a] = kappa * costurn[a]
-        for m in range(M):
-            if active[t, m]:
-                c = w[m] * sign[m]
-                s = states[t, m]
-                for a in range(A):
-                    u[a] += c * Qunit[m, s, a]
+        table_utilities_at(w, sign, kappa, Qunit, states, t, active[t], costurn, u)
         lp = u[actions[t]] - _logsumexp(u)
         logp_out[t] = lp
         total += lp

@@ -36,43 +36,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from modfit.kernels.expert import _logsumexp, utilities_at
+from modfit.kernels.expert import _logsumexp, table_utilities_at, utilities_at
 
 
 @njit(cache=True, nogil=True)
-def utility_grads_at(
-    w, log_gamma, sign, kappa, D, G, t, active_t, costurn, dcost, need, out, dout
-):
-    """``U[t, :]`` into ``out`` and ``dU[t, a] / dtheta_k`` into ``dout[a, k]`` (needed k).
-
-    ``G`` holds the powers ``gamma ** D`` (:func:`modfit.kernels.expert.module_powers`).
-    """
-    M = D.shape[1]
-    A = D.shape[2]
-    P = need.shape[0]
-    utilities_at(w, sign, kappa, G, t, active_t, costurn, out)
-    dout[:, :] = 0.0
-    if need[2 * M]:
-        for a in range(A):
-            dout[a, 2 * M] = costurn[a]
-    if P > 2 * M + 1 and need[2 * M + 1]:
-        for a in range(A):
-            dout[a, 2 * M + 1] = kappa * dcost[a]
-    for m in range(M):
-        if active_t[m]:
-            if need[m]:
-                for a in range(A):
-                    dout[a, m] = sign[m] * G[t, m, a]
-            if need[M + m]:
-                c = w[m] * sign[m] * np.exp(-log_gamma[m])
-                for a in range(A):
-                    if G[t, m, a] != 0.0:
-                        dout[a, M + m] = c * D[t, m, a] * G[t, m, a]
-
-
-@njit(cache=True, nogil=True)
-def _accumulate_step(u, du, action, need, prob, grad):
-    """Add one step's ``d log p(action) / dtheta`` to ``grad``; return ``log p(action)``."""
+def _softmax(u, prob):
+    """``prob = softmax(u)``; returns ``logsumexp(u)``."""
     A = u.shape[0]
     top = u[0]
     for a in range(1, A):
@@ -82,32 +51,70 @@ def _accumulate_step(u, du, action, need, prob, grad):
     for a in range(A):
         prob[a] = np.exp(u[a] - top)
         total += prob[a]
+    inv = 1.0 / total
     for a in range(A):
-        prob[a] /= total
-    for k in range(need.shape[0]):
-        if need[k]:
-            expected = 0.0
-            for a in range(A):
-                expected += prob[a] * du[a, k]
-            grad[k] += du[action, k] - expected
-    return u[action] - top - np.log(total)
+        prob[a] *= inv
+    return top + np.log(total)
+
+
+@njit(cache=True, nogil=True)
+def _add_persistence_grad(kappa, costurn, dcost, M, need, prob, action, grad):
+    """The kappa and nu terms of ``d log p(action) / dtheta``."""
+    A = prob.shape[0]
+    if need[2 * M]:
+        expected = 0.0
+        for a in range(A):
+            expected += prob[a] * costurn[a]
+        grad[2 * M] += costurn[action] - expected
+    if need.shape[0] > 2 * M + 1 and need[2 * M + 1]:
+        expected = 0.0
+        for a in range(A):
+            expected += prob[a] * dcost[a]
+        grad[2 * M + 1] += kappa * (dcost[action] - expected)
+
+
+@njit(cache=True, nogil=True)
+def add_step_grad(w, log_gamma, sign, kappa, D, G, t, active_t, costurn, dcost, need, prob,
+                  action, grad):
+    """Add step ``t``'s ``d log p(action) / dtheta = dU[action] - sum_a p(a) dU[a]`` to ``grad``.
+
+    ``prob`` is the step's softmax; ``G`` the powers ``gamma ** D``
+    (:func:`modfit.kernels.expert.module_powers`), 0 where the module has no object.
+    """
+    M = D.shape[1]
+    A = D.shape[2]
+    _add_persistence_grad(kappa, costurn, dcost, M, need, prob, action, grad)
+    for m in range(M):
+        if active_t[m]:
+            if need[m]:  # dU/dw_m = u_m G
+                expected = 0.0
+                for a in range(A):
+                    expected += prob[a] * G[t, m, a]
+                grad[m] += sign[m] * (G[t, m, action] - expected)
+            if need[M + m]:  # dU/dgamma_m = w_m u_m D G / gamma_m
+                expected = 0.0
+                for a in range(A):
+                    if G[t, m, a] != 0.0:
+                        expected += prob[a] * D[t, m, a] * G[t, m, a]
+                own = D[t, m, action] * G[t, m, action] if G[t, m, action] != 0.0 else 0.0
+                grad[M + m] += w[m] * sign[m] * np.exp(-log_gamma[m]) * (own - expected)
 
 
 @njit(cache=True, nogil=True)
 def expert_loglik_grad(w, log_gamma, sign, kappa, D, G, active, costurn, dcost, actions, need):
     """Log-likelihood of the observed actions (given active sets) and its gradient."""
     T, M, A = D.shape
-    P = need.shape[0]
     u = np.empty(A)
-    du = np.zeros((A, P))
     prob = np.empty(A)
-    grad = np.zeros(P)
+    grad = np.zeros(need.shape[0])
     total = 0.0
     for t in range(T):
-        utility_grads_at(
-            w, log_gamma, sign, kappa, D, G, t, active[t], costurn, dcost, need, u, du
+        utilities_at(w, sign, kappa, G, t, active[t], costurn, u)
+        total += u[actions[t]] - _softmax(u, prob)
+        add_step_grad(
+            w, log_gamma, sign, kappa, D, G, t, active[t], costurn, dcost, need, prob,
+            actions[t], grad,
         )
-        total += _accumulate_step(u, du, actions[t], need, prob, grad)
     return total, grad
 
 
@@ -129,15 +136,16 @@ def latent_loglik_grad(
     L = np.zeros((n_ep, Z))
     dL = np.zeros((n_ep, Z, P))
     u = np.empty(A)
-    du = np.zeros((A, P))
     prob = np.empty(A)
     for z in range(Z):
         for t in range(T):
             e = episode[t]
-            utility_grads_at(
-                w, log_gamma, sign, kappa, D, G, t, sets[z], costurn, dcost, need, u, du
+            utilities_at(w, sign, kappa, G, t, sets[z], costurn, u)
+            L[e, z] += u[actions[t]] - _softmax(u, prob)
+            add_step_grad(
+                w, log_gamma, sign, kappa, D, G, t, sets[z], costurn, dcost, need, prob,
+                actions[t], dL[e, z],
             )
-            L[e, z] += _accumulate_step(u, du, actions[t], need, prob, dL[e, z])
     total = 0.0
     grad = np.zeros(P)
     joint = np.empty(Z)
@@ -200,35 +208,31 @@ def expert_table_loglik_grad(
 ):
     """Log-likelihood with tabular module values ``Qunit[M, S, A]`` and its gradient.
 
-    ``dQunit[m]`` is ``dQunit[m] / dgamma_m`` (read only where ``need``).
+    ``dQunit[m]`` is ``dQunit[m] / dgamma_m`` (read only where ``need``):
+    ``dU/dw_m = u_m Qunit_m``, ``dU/dgamma_m = w_m u_m dQunit_m``.
     """
     T, M = states.shape
     A = Qunit.shape[2]
-    P = need.shape[0]
     u = np.empty(A)
-    du = np.zeros((A, P))
     prob = np.empty(A)
-    grad = np.zeros(P)
+    grad = np.zeros(need.shape[0])
     total = 0.0
     for t in range(T):
-        du[:, :] = 0.0
-        for a in range(A):
-            u[a] = kappa * costurn[a]
-        if need[2 * M]:
-            for a in range(A):
-                du[a, 2 * M] = costurn[a]
-        if P > 2 * M + 1 and need[2 * M + 1]:
-            for a in range(A):
-                du[a, 2 * M + 1] = kappa * dcost[a]
+        table_utilities_at(w, sign, kappa, Qunit, states, t, active[t], costurn, u)
+        action = actions[t]
+        total += u[action] - _softmax(u, prob)
+        _add_persistence_grad(kappa, costurn, dcost, M, need, prob, action, grad)
         for m in range(M):
             if active[t, m]:
-                c = w[m] * sign[m]
                 s = states[t, m]
-                for a in range(A):
-                    u[a] += c * Qunit[m, s, a]
-                    if need[m]:
-                        du[a, m] = sign[m] * Qunit[m, s, a]
-                    if need[M + m]:
-                        du[a, M + m] = c * dQunit[m, s, a]
-        total += _accumulate_step(u, du, actions[t], need, prob, grad)
+                if need[m]:
+                    expected = 0.0
+                    for a in range(A):
+                        expected += prob[a] * Qunit[m, s, a]
+                    grad[m] += sign[m] * (Qunit[m, s, action] - expected)
+                if need[M + m]:
+                    expected = 0.0
+                    for a in range(A):
+                        expected += prob[a] * dQunit[m, s, a]
+                    grad[M + m] += w[m] * sign[m] * (dQunit[m, s, action] - expected)
     return total, grad
