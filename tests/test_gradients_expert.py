@@ -119,7 +119,7 @@ def test_closed_form_kernel_matches_reference(nu):
     need = np.ones(7 if nu is None else 8, dtype=np.bool_)
     ll, grad = grad_kernels.expert_loglik_grad(
         w, np.log(g), SIGN, kappa, data.D, powers(g, data.D), data.active, cost, dcost,
-        data.actions, need,
+        data.actions, data.episode, 4, need,
     )
     ll_ref, grad_ref = ref.loglik_grad(
         w, g, SIGN, kappa, data.D, data.active, TURNS, data.actions, nu
@@ -137,7 +137,8 @@ def test_closed_form_kernel_computes_only_what_is_needed():
     data = toy_data(1)
     w, lg, c = np.array([2.0, 1.5, 3.0]), np.log([0.4, 0.6, 0.8]), np.cos(np.radians(TURNS))
     G = powers(np.exp(lg), data.D)
-    args = (w, lg, SIGN, 1.2, data.D, G, data.active, c, np.zeros(16), data.actions)
+    args = (w, lg, SIGN, 1.2, data.D, G, data.active, c, np.zeros(16), data.actions,
+            data.episode, 4)
     _, full = grad_kernels.expert_loglik_grad(*args, np.ones(7, dtype=np.bool_))
     need = np.array([0, 1, 0, 1, 0, 0, 1], dtype=np.bool_)
     _, part = grad_kernels.expert_loglik_grad(*args, need)

@@ -36,7 +36,7 @@ def module_powers(log_gamma, D, G):
                 G[t, m, a] = np.exp(d * log_gamma[m]) if d == d else 0.0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def utilities_at(w, sign, kappa, G, t, active_t, costurn, out):
     """``out[a] = kappa * costurn[a] + sum_{m active} w_m u_m G[t, m, a]``."""
     A = out.shape[0]
@@ -57,7 +57,7 @@ def expert_utilities(w, log_gamma, sign, kappa, D, active_t, costurn, t, out):
     utilities_at(w, sign, kappa, G, 0, active_t, costurn, out)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _logsumexp(u):
     m = u[0]
     for a in range(1, u.shape[0]):
@@ -154,7 +154,7 @@ def unit_values(next_state, reach, terminal, gamma, tol, max_iter):
     return Q
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def table_utilities_at(w, sign, kappa, Qunit, states, t, active_t, costurn, out):
     """``out[a] = kappa * costurn[a] + sum_{m active} w_m u_m Qunit[m, states[t, m], a]``."""
     A = out.shape[0]

@@ -39,7 +39,7 @@ from numba import njit
 from modfit.kernels.expert import _logsumexp, table_utilities_at, utilities_at
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _softmax(u, prob):
     """``prob = softmax(u)``; returns ``logsumexp(u)``."""
     A = u.shape[0]
@@ -58,64 +58,77 @@ def _softmax(u, prob):
 
 
 @njit(cache=True, nogil=True)
-def _add_persistence_grad(kappa, costurn, dcost, M, need, prob, action, grad):
-    """The kappa and nu terms of ``d log p(action) / dtheta``."""
-    A = prob.shape[0]
-    if need[2 * M]:
-        expected = 0.0
-        for a in range(A):
-            expected += prob[a] * costurn[a]
-        grad[2 * M] += costurn[action] - expected
-    if need.shape[0] > 2 * M + 1 and need[2 * M + 1]:
-        expected = 0.0
-        for a in range(A):
-            expected += prob[a] * dcost[a]
-        grad[2 * M + 1] += kappa * (dcost[action] - expected)
+def episode_loglik_grad(
+    w, log_gamma, sign, kappa, D, G, act, per_step, n_passes, costurn, dcost, actions, episode,
+    n_ep, need,
+):
+    """``L[e, z]`` and ``dL[e * Z + z, k]``: episode ``e``'s log-likelihood in pass ``z``, and
+    its derivative by ``theta_k`` (needed ``k``).
 
-
-@njit(cache=True, nogil=True)
-def add_step_grad(w, log_gamma, sign, kappa, D, G, t, active_t, costurn, dcost, need, prob,
-                  action, grad):
-    """Add step ``t``'s ``d log p(action) / dtheta = dU[action] - sum_a p(a) dU[a]`` to ``grad``.
-
-    ``prob`` is the step's softmax; ``G`` the powers ``gamma ** D``
-    (:func:`modfit.kernels.expert.module_powers`), 0 where the module has no object.
+    Pass ``z`` reads step ``t``'s active modules from ``act[t]`` (``per_step``: the
+    log's sets, one pass) or ``act[z]`` (a candidate set of the latent model). ``G``
+    holds the powers ``gamma ** D`` (:func:`modfit.kernels.expert.module_powers`), 0
+    where the module has no object. Each step adds
+    ``d log p(a*) = dU[a*] - sum_a p(a) dU[a]``, the derivatives ``dU`` written out
+    in the loop (a helper call per step costs more than its arithmetic).
     """
-    M = D.shape[1]
-    A = D.shape[2]
-    _add_persistence_grad(kappa, costurn, dcost, M, need, prob, action, grad)
-    for m in range(M):
-        if active_t[m]:
-            if need[m]:  # dU/dw_m = u_m G
-                expected = 0.0
-                for a in range(A):
-                    expected += prob[a] * G[t, m, a]
-                grad[m] += sign[m] * (G[t, m, action] - expected)
-            if need[M + m]:  # dU/dgamma_m = w_m u_m D G / gamma_m
-                expected = 0.0
-                for a in range(A):
-                    if G[t, m, a] != 0.0:
-                        expected += prob[a] * D[t, m, a] * G[t, m, a]
-                own = D[t, m, action] * G[t, m, action] if G[t, m, action] != 0.0 else 0.0
-                grad[M + m] += w[m] * sign[m] * np.exp(-log_gamma[m]) * (own - expected)
-
-
-@njit(cache=True, nogil=True)
-def expert_loglik_grad(w, log_gamma, sign, kappa, D, G, active, costurn, dcost, actions, need):
-    """Log-likelihood of the observed actions (given active sets) and its gradient."""
     T, M, A = D.shape
+    Z = n_passes
+    P = need.shape[0]
+    inv_gamma = np.exp(-log_gamma)
+    L = np.zeros((n_ep, Z))
+    dL = np.zeros((n_ep * Z, P))
     u = np.empty(A)
     prob = np.empty(A)
+    for z in range(Z):
+        for t in range(T):
+            r = t if per_step else z
+            row = episode[t] * Z + z
+            action = actions[t]
+            utilities_at(w, sign, kappa, G, t, act[r], costurn, u)
+            L[episode[t], z] += u[action] - _softmax(u, prob)
+            if need[2 * M]:  # dU/dkappa = h(turn)
+                expected = 0.0
+                for a in range(A):
+                    expected += prob[a] * costurn[a]
+                dL[row, 2 * M] += costurn[action] - expected
+            if P > 2 * M + 1 and need[2 * M + 1]:  # dU/dnu = kappa dh/dnu
+                expected = 0.0
+                for a in range(A):
+                    expected += prob[a] * dcost[a]
+                dL[row, 2 * M + 1] += kappa * (dcost[action] - expected)
+            for m in range(M):
+                if not act[r, m]:
+                    continue
+                if need[m]:  # dU/dw_m = u_m G
+                    expected = 0.0
+                    for a in range(A):
+                        expected += prob[a] * G[t, m, a]
+                    dL[row, m] += sign[m] * (G[t, m, action] - expected)
+                if need[M + m]:  # dU/dgamma_m = w_m u_m D G / gamma_m
+                    expected = 0.0
+                    for a in range(A):
+                        if G[t, m, a] != 0.0:
+                            expected += prob[a] * D[t, m, a] * G[t, m, a]
+                    own = D[t, m, action] * G[t, m, action] if G[t, m, action] != 0.0 else 0.0
+                    dL[row, M + m] += w[m] * sign[m] * inv_gamma[m] * (own - expected)
+    return L, dL
+
+
+@njit(cache=True, nogil=True)
+def expert_loglik_grad(
+    w, log_gamma, sign, kappa, D, G, active, costurn, dcost, actions, episode, n_ep, need
+):
+    """Log-likelihood of the observed actions (the log's active sets) and its gradient."""
+    L, dL = episode_loglik_grad(
+        w, log_gamma, sign, kappa, D, G, active, True, 1, costurn, dcost, actions, episode,
+        n_ep, need,
+    )
     grad = np.zeros(need.shape[0])
-    total = 0.0
-    for t in range(T):
-        utilities_at(w, sign, kappa, G, t, active[t], costurn, u)
-        total += u[actions[t]] - _softmax(u, prob)
-        add_step_grad(
-            w, log_gamma, sign, kappa, D, G, t, active[t], costurn, dcost, need, prob,
-            actions[t], grad,
-        )
-    return total, grad
+    for e in range(n_ep):
+        for k in range(need.shape[0]):
+            grad[k] += dL[e, k]
+    return L.sum(), grad
 
 
 @njit(cache=True, nogil=True)
@@ -130,22 +143,12 @@ def latent_loglik_grad(
     ``sum_e sum_z post[e, z] dL[e, z]``, the posterior computed from the
     max-shifted joint (stable for very negative ``L``).
     """
-    T, M, A = D.shape
     Z = sets.shape[0]
     P = need.shape[0]
-    L = np.zeros((n_ep, Z))
-    dL = np.zeros((n_ep, Z, P))
-    u = np.empty(A)
-    prob = np.empty(A)
-    for z in range(Z):
-        for t in range(T):
-            e = episode[t]
-            utilities_at(w, sign, kappa, G, t, sets[z], costurn, u)
-            L[e, z] += u[actions[t]] - _softmax(u, prob)
-            add_step_grad(
-                w, log_gamma, sign, kappa, D, G, t, sets[z], costurn, dcost, need, prob,
-                actions[t], dL[e, z],
-            )
+    L, dL = episode_loglik_grad(
+        w, log_gamma, sign, kappa, D, G, sets, False, Z, costurn, dcost, actions, episode,
+        n_ep, need,
+    )
     total = 0.0
     grad = np.zeros(P)
     joint = np.empty(Z)
@@ -157,7 +160,7 @@ def latent_loglik_grad(
         for z in range(Z):
             post = np.exp(joint[z] - norm)
             for k in range(P):
-                grad[k] += post * dL[e, z, k]
+                grad[k] += post * dL[e * Z + z, k]
     return total, grad
 
 
@@ -215,13 +218,22 @@ def expert_table_loglik_grad(
     A = Qunit.shape[2]
     u = np.empty(A)
     prob = np.empty(A)
-    grad = np.zeros(need.shape[0])
+    grad = np.zeros((1, need.shape[0]))
     total = 0.0
     for t in range(T):
         table_utilities_at(w, sign, kappa, Qunit, states, t, active[t], costurn, u)
         action = actions[t]
         total += u[action] - _softmax(u, prob)
-        _add_persistence_grad(kappa, costurn, dcost, M, need, prob, action, grad)
+        if need[2 * M]:  # dU/dkappa = h(turn)
+            expected = 0.0
+            for a in range(A):
+                expected += prob[a] * costurn[a]
+            grad[0, 2 * M] += costurn[action] - expected
+        if need.shape[0] > 2 * M + 1 and need[2 * M + 1]:  # dU/dnu = kappa dh/dnu
+            expected = 0.0
+            for a in range(A):
+                expected += prob[a] * dcost[a]
+            grad[0, 2 * M + 1] += kappa * (dcost[action] - expected)
         for m in range(M):
             if active[t, m]:
                 s = states[t, m]
@@ -229,10 +241,10 @@ def expert_table_loglik_grad(
                     expected = 0.0
                     for a in range(A):
                         expected += prob[a] * Qunit[m, s, a]
-                    grad[m] += sign[m] * (Qunit[m, s, action] - expected)
+                    grad[0, m] += sign[m] * (Qunit[m, s, action] - expected)
                 if need[M + m]:
                     expected = 0.0
                     for a in range(A):
                         expected += prob[a] * dQunit[m, s, a]
-                    grad[M + m] += w[m] * sign[m] * (dQunit[m, s, action] - expected)
-    return total, grad
+                    grad[0, M + m] += w[m] * sign[m] * (dQunit[m, s, action] - expected)
+    return total, grad[0]

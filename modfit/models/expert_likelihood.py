@@ -175,7 +175,7 @@ class ExpertLikelihood:
         if not self.latent:
             ll, g = grad_kernels.expert_loglik_grad(
                 w, lg, self.sign, kappa, data.D, G, data.active, costurn, dcost, data.actions,
-                need,
+                data.episode, int(data.episode.max()) + 1, need,
             )
         else:
             sets = self.sets_for(data.modules)
