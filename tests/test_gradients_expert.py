@@ -319,3 +319,22 @@ def test_cached_intermediates_follow_the_parameters(name):
     assert not half.cache
     assert spec.loglik(thetas[0], half) < 0
     assert not pickle.loads(pickle.dumps(data)).cache
+
+
+@pytest.mark.parametrize("name", ["walkway-expert", "walkway-expert-vi"])
+def test_threads_sharing_one_subject_get_their_own_gradients(name):
+    from concurrent.futures import ThreadPoolExecutor
+
+    model = EXPERT_MODELS[name]
+    spec = model.spec(SimpleNamespace(module_names=MODULES))
+    data = toy_data(14, T=24, tabular=model.values == "value-iteration")
+    rng = np.random.default_rng(14)
+    thetas = [random_theta(spec, rng) for _ in range(6)]
+    every = np.arange(len(spec.names), dtype=np.int64)
+    serial = [spec.loglik_grad(t, toy_data(14, T=24, tabular=data.tab_states is not None), every)
+              for t in thetas]
+    with ThreadPoolExecutor(3) as pool:
+        threaded = list(pool.map(lambda t: spec.loglik_grad(t, data, every), thetas * 3))
+    for (ll, g), (ll_s, g_s) in zip(threaded, serial * 3, strict=True):
+        assert ll == ll_s
+        np.testing.assert_array_equal(g, g_s)
