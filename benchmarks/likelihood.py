@@ -18,7 +18,7 @@ from modfit.fit import fit
 from modfit.kernels.reference import expert as expert_reference
 from modfit.kernels.reference.agent import reference_loglik
 from modfit.models.registry import get_model
-from modfit.simulate import simulate_log
+from modfit.simulation import simulate_log
 
 VR = Path(__file__).resolve().parents[2] / "shared" / "data" / "walkway-vr"
 

@@ -69,7 +69,7 @@ def certification(n_episodes: int) -> None:
     from modfit.fit import fit
     from modfit.models.expert import module_sign
     from modfit.models.registry import get_model
-    from modfit.simulate import simulate_log
+    from modfit.simulation import simulate_log
 
     model = get_model("walkway-expert")
     modules = ("path", "obstacle", "litter")

@@ -11,10 +11,12 @@ The main entry points::
 name stays importable as ``from modfit.fit import ...``).
 """
 
-__version__ = "0.1.0"
+from modfit.common import modfit_version
+
+__version__ = modfit_version()
 
 from modfit.fit import fit  # noqa: E402  (binds the function over the submodule)
 from modfit.formats import read_log, write_log  # noqa: E402
-from modfit.simulate import simulate_log  # noqa: E402
+from modfit.simulation import simulate_log  # noqa: E402
 
 __all__ = ["__version__", "fit", "read_log", "simulate_log", "write_log"]

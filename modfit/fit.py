@@ -4,23 +4,32 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
+from modfit.common import child_seeds
 from modfit.errors import ModelSpecError, UserError
 from modfit.fitting.hierarchical import fit_hierarchical
 from modfit.fitting.optimize import fit_subjects
 from modfit.fitting.results import FitResult
+from modfit.formats.log import BehaviourLog
 from modfit.models.registry import get_model
+from modfit.protocol import Model
 
 
-def _as_log(log):
-    from modfit.formats import BehaviourLog, read_log
+def _as_log(log: BehaviourLog | str | Path) -> BehaviourLog:
+    from modfit.formats import read_log
 
     if isinstance(log, BehaviourLog):
         return log
     return read_log(log)
 
 
-def prepare_datasets(model, log, subjects: Sequence[str] | None = None, by_condition=None):
+def prepare_datasets(
+    model: Model,
+    log: BehaviourLog,
+    subjects: Sequence[str] | None = None,
+    by_condition: bool | None = None,
+) -> tuple[dict, dict, dict]:
     """``{key: data}`` for every subject (or subject and condition) of the log.
 
     Returns the datasets, each key's ``(subject, condition)``, and the subjects
@@ -31,7 +40,7 @@ def prepare_datasets(model, log, subjects: Sequence[str] | None = None, by_condi
     if missing:
         raise UserError(f"{log.path} has no subject(s) {missing}; it has {log.subjects[:10]}")
     if by_condition is None:
-        by_condition = getattr(model, "fit_by_condition", False)
+        by_condition = model.fit_by_condition
     if by_condition and "condition" not in log.steps.columns:
         raise UserError(f"a per-condition fit needs a 'condition' column; {log.path} has none")
     datasets, keys, failed = {}, {}, {}
@@ -53,16 +62,14 @@ def prepare_datasets(model, log, subjects: Sequence[str] | None = None, by_condi
     return datasets, keys, failed
 
 
-def _condition_log(log, condition):
-    from modfit.formats import BehaviourLog
-
+def _condition_log(log: BehaviourLog, condition: object) -> BehaviourLog:
     steps = log.steps[log.steps["condition"].astype(str) == str(condition)]
     return BehaviourLog(steps.reset_index(drop=True), log.meta, path=log.path, validate=False)
 
 
 def fit(
-    log,
-    model: str = "modular",
+    log: BehaviourLog | str | Path,
+    model: str | Model = "modular",
     *,
     free: Sequence[str] | None = None,
     fixed: dict | None = None,
@@ -83,8 +90,9 @@ def fit(
     ----------
     log : BehaviourLog or path
         Any log :func:`modfit.formats.read_log` reads.
-    model : str
-        A model name (``modfit.models.registry.model_names()``).
+    model : str or model
+        A model name (``modfit.models.registry.model_names()``) or a model
+        object (:class:`modfit.protocol.Model`), registered or not.
     free : list of str, optional
         Parameters to estimate (default: the model's ``default_free``).
     fixed : dict, optional
@@ -142,7 +150,7 @@ def fit(
         )
     if workers > 1 and not hierarchical and len(datasets) > 1:
         result = _fit_in_processes(
-            m.name, log, datasets, free, fixed, priors, method, starts, seed, workers, progress
+            m, log, datasets, free, fixed, priors, method, starts, seed, workers, progress
         )
     elif hierarchical:
         result = fit_hierarchical(
@@ -175,48 +183,74 @@ def _relabel(result: FitResult, keys: dict, failed: dict, model, log) -> FitResu
         )
     settings = dict(result.settings_)
     settings.update(log=str(log.path), task=log.meta.task, model_kind=model.kind)
-    out = FitResult(
+    group = {
+        "table": result.group_,
+        "cov_z": result.group_cov_z_,
+        "n_iter": result.n_iter_,
+        "converged": result.group_converged_,
+        "history": result.history_,
+    }
+    return FitResult(
         fits, model=result.model, method=result.method, names=result.names,
-        free=result.free, settings=settings,
+        free=result.free, settings=settings, group=group,
     )
-    for attr in ("group_",):
-        if hasattr(result, attr):
-            setattr(out, attr, getattr(result, attr))
-    return out
 
 
-def _fit_chunk(model_name, meta, datasets, seeds, free, fixed, priors, method, starts):
-    """Worker: fit some subjects' prepared data (the model is rebuilt from its name)."""
-    m = get_model(model_name)
+def _fit_chunk(model, meta, datasets, seeds, free, fixed, priors, method, starts):
+    """Worker: fit some subjects' prepared data (``model``: a registered name or the model)."""
+    m = get_model(model) if isinstance(model, str) else model
     return fit_subjects(
         m.spec(meta), datasets, free=free, fixed=fixed, priors=priors, method=method,
         starts=starts, seed=list(seeds), progress=False,
     )
 
 
-def _fit_in_processes(model_name, log, datasets, free, fixed, priors, method, starts, seed,
+def _model_for_workers(model: Model) -> str | Model:
+    """What a worker process rebuilds the model from: its registered name, else the model.
+
+    Raises
+    ------
+    UserError
+        An unregistered model that cannot be sent to other processes (pickled).
+    """
+    import pickle
+
+    from modfit.models.registry import model_names
+
+    if model.name in model_names() and get_model(model.name) == model:
+        return model.name
+    try:
+        pickle.dumps(model)
+    except Exception as exc:  # pickle raises several kinds of errors
+        raise UserError(
+            f"model {model.name!r} is not registered and cannot be sent to worker processes "
+            f"({type(exc).__name__}: {exc}); fit it with workers=1"
+        ) from None
+    return model
+
+
+def _fit_in_processes(model, log, datasets, free, fixed, priors, method, starts, seed,
                       workers, progress):
     import numpy as np
     from tqdm.auto import tqdm
 
-    from modfit.fitting.optimize import child_seeds
+    from modfit.parallel import process_pool
 
+    sent = _model_for_workers(model)
     keys = list(datasets)
     seeds = child_seeds(seed, len(keys))
     n_chunks = min(len(keys), workers * 4)
     chunks = [list(c) for c in np.array_split(np.arange(len(keys)), n_chunks) if len(c)]
     fits, settings = [], None
-    from modfit.parallel import process_pool
-
     with process_pool(workers) as pool:
         futures = [
             pool.submit(
-                _fit_chunk, model_name, log.meta, {keys[i]: datasets[keys[i]] for i in c},
+                _fit_chunk, sent, log.meta, {keys[i]: datasets[keys[i]] for i in c},
                 [seeds[i] for i in c], free, fixed, priors, method, starts,
             )
             for c in chunks
         ]
-        bar = tqdm(total=len(keys), desc=f"fit {model_name}", unit="subject",
+        bar = tqdm(total=len(keys), desc=f"fit {model.name}", unit="subject",
                    disable=not progress)
         for fut in futures:
             part = fut.result()

@@ -1,5 +1,7 @@
 """Run a modular agent in a task and record its behaviour.
 
+(Whole simulated logs, for any model: :func:`modfit.simulation.simulate_log`.)
+
 :func:`run_agent` is the generative model's loop: scheduler, action choice and
 learning are the compiled kernels the likelihood replays, so a simulated log
 scored at its generating parameters gives back the log-probabilities recorded
@@ -9,8 +11,6 @@ here (``info_logp``).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
@@ -19,36 +19,15 @@ from modfit.agent.adapters import SameModules
 from modfit.agent.agent import ModularAgent
 from modfit.agent.config import AgentConfig
 from modfit.agent.spec import ReplayData, index_within_runs
-from modfit.errors import ModelSpecError
+from modfit.trajectory import Trajectory
 
-
-@dataclass
-class Trajectory:
-    """One simulated subject: the steps, in the task's view of the modules.
-
-    Attributes
-    ----------
-    data : ReplayData
-        Episodes, active sets, states, actions, rewards (per-module truth).
-    logp : ndarray [T]
-        Log-probability of each step's action(s) when it was chosen.
-    raw : dict of ndarray [T]
-        Raw task fields (``info["raw"]``) per step.
-    agent : ModularAgent
-        The agent after the run (its tables).
-    """
-
-    data: ReplayData
-    logp: np.ndarray
-    raw: dict = field(default_factory=dict)
-    agent: ModularAgent | None = None
-
-
-def child_seeds(seed, n: int) -> list[np.random.SeedSequence]:
-    """Independent child seeds: ``SeedSequence(seed).spawn(n)`` (or ``seed.spawn(n)``)."""
-    if isinstance(seed, np.random.SeedSequence):
-        return seed.spawn(n)
-    return np.random.SeedSequence(seed).spawn(n)
+__all__ = [
+    "TASK_AGENT_DEFAULTS",
+    "TASK_EPISODES",
+    "Trajectory",
+    "run_agent",
+    "trajectory_frame",
+]
 
 
 def _as_int_seed(seq: np.random.SeedSequence) -> int:
@@ -227,160 +206,3 @@ TASK_AGENT_DEFAULTS = {
 
 #: Episodes per simulated subject unless ``n_episodes`` is given.
 TASK_EPISODES = {"gridworld": 100, "foraging": 200, "walkway": 50, "bimanual": 1, "bandit": 4}
-
-
-def simulate_log(
-    task_name: str,
-    model_name: str | None = None,
-    *,
-    n_subjects: int = 1,
-    params: dict | None = None,
-    subject_params: dict | None = None,
-    seed: int | None = 0,
-    n_episodes: int | None = None,
-    task_settings: dict | None = None,
-    progress: bool = False,
-    subjects: list[str] | None = None,
-):
-    """Simulate ``n_subjects`` subjects and return their :class:`BehaviourLog`.
-
-    Parameters
-    ----------
-    task_name : str
-        A task of :mod:`modfit.tasks.registry`.
-    model_name : str, optional
-        A learning model of :mod:`modfit.models.agent_models` (default:
-        ``"modular"``, or ``"bimanual-decomposed"`` for the bimanual task).
-    n_subjects : int
-        Subjects, each with its own child seed of ``seed``.
-    params : dict, optional
-        Agent settings for every subject (``alpha``, ``beta``, ``tau``, ...).
-    subject_params : dict, optional
-        ``{subject: {name: value}}``: per-subject values on top of ``params``.
-    seed : int
-        The root seed; same seed, same log.
-    n_episodes : int, optional
-        Episodes per subject (default from ``TASK_EPISODES``).
-    task_settings : dict, optional
-        Settings of the task (see ``modfit.tasks.registry.task_settings``).
-    progress : bool
-        Show a progress bar over subjects.
-    subjects : list of str, optional
-        Subject ids (default ``s01``, ``s02``, ...); sets ``n_subjects``.
-    """
-    from tqdm.auto import tqdm
-
-    from modfit import __version__
-    from modfit.formats.log import BehaviourLog, LogMeta
-    from modfit.models.registry import get_model
-    from modfit.tasks.registry import make_task
-
-    if model_name is None:
-        model_name = "bimanual-decomposed" if task_name == "bimanual" else "modular"
-        if task_name == "bandit":
-            model_name = "bandit"
-    model = get_model(model_name)
-    expert = model.kind == "expert"
-    if expert and task_name != "walkway":
-        raise ModelSpecError(f"model {model.name!r} simulates the walkway task only")
-    if not expert:
-        _check_param_names(model, params, subject_params)
-    task_settings = dict(task_settings or {})
-    n_episodes = int(n_episodes or TASK_EPISODES.get(task_name, 10))
-    subject_params = subject_params or {}
-    if subjects is None:
-        width = max(2, len(str(n_subjects)))
-        subjects = [f"s{i + 1:0{width}d}" for i in range(n_subjects)]
-    n_subjects = len(subjects)
-    frames, facts = [], {}
-    seeds = child_seeds(seed, n_subjects)
-    task = None
-    for subject, seq in tqdm(
-        list(zip(subjects, seeds, strict=True)), desc=f"simulate {task_name}", disable=not progress
-    ):
-        task = make_task(task_name, **task_settings)
-        if expert:
-            from modfit.simulate_expert import run_expert
-
-            declared = model.parameters_for(SimpleNamespace(module_names=task.module_names))
-            values = {p.name: p.default for p in declared}
-            values.update(params or {})
-            values.update(subject_params.get(subject, {}))
-            unknown = sorted(set(values) - {p.name for p in declared})
-            if unknown:
-                raise ModelSpecError(
-                    f"model {model.name!r} has no parameter {unknown}; "
-                    f"its parameters: {', '.join(p.name for p in declared)}"
-                )
-            traj = run_expert(task, model, values, n_episodes, seq)
-            frames.append(
-                trajectory_frame(traj, task.module_names, True, subject, module_rewards=True)
-            )
-            facts[subject] = {"params": values, "seed_spawn_key": list(seq.spawn_key)}
-            continue
-        values = {**TASK_AGENT_DEFAULTS.get(task_name, {}), **(params or {})}
-        values.update(subject_params.get(subject, {}))
-        config = model.config(values)
-        traj = run_agent(task, config, n_episodes, seq, adapter=model.make_adapter())
-        summed = task.settings.get("feedback") == "summed"
-        frame = trajectory_frame(
-            traj,
-            [m.name for m in task.modules],
-            task.shared_actions,
-            subject,
-            condition=task.settings.get("feedback"),
-            module_rewards=not summed,
-        )
-        if summed:
-            for i, m in enumerate(task.modules):
-                frame[f"info_true_reward_{m.name}"] = traj.data.module_rewards[:, i]
-        frames.append(frame)
-        facts[subject] = {
-            "params": {p: values[p] for p in model.parameter_names if p in values}
-            | {p: getattr(config, p) for p in model.parameter_names},
-            "seed_spawn_key": list(seq.spawn_key),
-        }
-    meta = LogMeta(
-        task=task_name,
-        modules=tuple(task.modules),
-        shared_actions=bool(task.shared_actions),
-        settings=dict(task.settings),
-        source="modfit simulate",
-        generator={
-            "model": model.name,
-            "seed": _seed_record(seed),
-            "n_episodes": n_episodes,
-            "params": {k: v for k, v in (params or {}).items()},
-            "agent": None
-            if expert
-            else model.config(
-                {**TASK_AGENT_DEFAULTS.get(task_name, {}), **(params or {})}
-            ).as_dict(),
-        },
-        subjects=facts,
-        modfit_version=__version__,
-    )
-    steps = pd.concat(frames, ignore_index=True)
-    return BehaviourLog(steps, meta)
-
-
-def _check_param_names(model, params, subject_params) -> None:
-    from modfit.agent.config import AgentConfig
-
-    known = set(model.parameter_names) | (set(AgentConfig.__dataclass_fields__) - {"extra"})
-    names = set(params or {})
-    for values in (subject_params or {}).values():
-        names |= set(values)
-    unknown = sorted(names - known)
-    if unknown:
-        raise ModelSpecError(
-            f"model {model.name!r} has no setting {', '.join(map(repr, unknown))}; "
-            f"its settings: {', '.join(sorted(known))}"
-        )
-
-
-def _seed_record(seed):
-    """A seed as JSON: an int, or a SeedSequence's entropy and spawn key."""
-    if isinstance(seed, np.random.SeedSequence):
-        return {"entropy": int(seed.entropy), "spawn_key": list(seed.spawn_key)}
-    return seed

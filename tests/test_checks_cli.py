@@ -5,7 +5,7 @@ import pytest
 
 from modfit.cli.main import main
 from modfit.formats import write_log
-from modfit.simulate import simulate_log
+from modfit.simulation import simulate_log
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ import pytest
 
 from modfit.checks import decompose, online_estimates
 from modfit.formats import BehaviourLog, LogMeta
-from modfit.simulate import simulate_log
+from modfit.simulation import simulate_log
 
 
 def make_log(active_sets, states, actions, true, *, noise=0.0, seed=0, with_truth=True):

@@ -5,7 +5,7 @@ import pytest
 
 from modfit.fit import fit
 from modfit.fitting.compare import compare
-from modfit.simulate import simulate_log
+from modfit.simulation import simulate_log
 
 
 def draw(rng, n, **ranges):

@@ -262,7 +262,7 @@ def test_detect_and_top_level(tmp_path):
 
 def test_convert_salvages_a_cut_mcap_only_when_asked(tmp_path, capsys):
     from modfit.cli.main import main
-    from modfit.simulate import simulate_log
+    from modfit.simulation import simulate_log
 
     full = tmp_path / "full.mcap"
     write_log(simulate_log("bandit", "bandit", n_subjects=2, seed=3), full)

@@ -42,7 +42,7 @@ def test_every_task_simulates_and_reads_back(task, suffix, tmp_path):
 
 
 def test_expert_walker_simulation_matches_its_likelihood(tmp_path):
-    from modfit.simulate import simulate_log
+    from modfit.simulation import simulate_log
 
     params = {"w_path": 3.0, "w_obstacle": 4.0, "w_litter": 2.0, "kappa": 1.5}
     log = simulate_log("walkway", "walkway-expert", n_subjects=1, seed=4, n_episodes=2,

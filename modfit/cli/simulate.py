@@ -39,7 +39,7 @@ def register(subparsers) -> None:
 def run(args) -> int:
     from modfit.formats import write_log
     from modfit.models.agent_models import BIMANUAL_VARIANTS
-    from modfit.simulate import simulate_log
+    from modfit.simulation import simulate_log
 
     if args.subjects < 1:
         raise UserError(f"--subjects {args.subjects}: expected at least 1")

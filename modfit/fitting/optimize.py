@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize
 
+from modfit.common import child_seeds
 from modfit.errors import ModelSpecError
 from modfit.fitting.laplace import fd_steps, hessian_fd, laplace
 from modfit.fitting.results import FitResult, SubjectFit
@@ -475,22 +476,6 @@ def _progress(it, total: int, progress: bool, desc: str):
     from tqdm.auto import tqdm
 
     return tqdm(it, total=total, desc=desc, unit="subject")
-
-
-def child_seeds(seed, n: int) -> list[np.random.SeedSequence]:
-    """One independent seed per subject: ``np.random.SeedSequence(seed).spawn(n)``.
-
-    ``seed`` may also be a SeedSequence (spawned) or a list of ``n``
-    SeedSequences used as they are (a caller that splits subjects across
-    workers passes each chunk its subjects' own seeds).
-    """
-    if isinstance(seed, list | tuple):
-        if len(seed) != n or not all(isinstance(s, np.random.SeedSequence) for s in seed):
-            raise ValueError(f"expected {n} SeedSequences, one per subject")
-        return list(seed)
-    if isinstance(seed, np.random.SeedSequence):
-        return seed.spawn(n)
-    return np.random.SeedSequence(seed).spawn(n)
 
 
 def settings_dict(

@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import platform
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -20,6 +19,8 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+
+from modfit.common import jsonable, versions
 
 __all__ = ["SubjectFit", "FitResult"]
 
@@ -147,20 +148,6 @@ class SubjectFit:
         )
 
 
-def _versions() -> dict[str, str]:
-    import scipy
-
-    import modfit
-
-    return {
-        "modfit": modfit.__version__,
-        "numpy": np.__version__,
-        "scipy": scipy.__version__,
-        "pandas": pd.__version__,
-        "python": platform.python_version(),
-    }
-
-
 def _atomic_write_text(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file and ``os.replace``."""
     try:  # the shared helper of the formats layer, when present
@@ -188,22 +175,7 @@ def _atomic_write_text(path: Path, text: str) -> None:
 
 
 def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.floating | float):
-        v = float(obj)
-        return v if math.isfinite(v) else str(v)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    if obj is None or isinstance(obj, str | int | bool):
-        return obj
-    return str(obj)
+    return jsonable(obj, non_finite="text")
 
 
 class FitResult:
@@ -446,7 +418,7 @@ class FitResult:
                 "free": list(self.free),
                 "settings": self.settings_,
                 "failed": self.failed_,
-                "versions": _versions(),
+                "versions": versions(),
                 "group": None
                 if self.group_ is None
                 else {

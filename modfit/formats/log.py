@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-import modfit
 from modfit.agent.spec import ModuleSpec, ReplayData
+from modfit.common import jsonable, modfit_version
 from modfit.errors import LogFormatError, UserError
 
 SCHEMA_VERSION = 1
@@ -27,19 +27,7 @@ SCHEMA_VERSION = 1
 
 def _jsonable(value: Any) -> Any:
     """``value`` as plain JSON data (numpy scalars and arrays become lists and numbers)."""
-
-    def default(obj: Any) -> Any:
-        if isinstance(obj, np.generic):
-            return obj.item()
-        if isinstance(obj, np.ndarray):
-            return obj.tolist()
-        if isinstance(obj, (set, frozenset)):
-            return sorted(obj)
-        if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-            return dataclasses.asdict(obj)
-        raise TypeError(f"{type(obj).__name__} is not JSON data")
-
-    return json.loads(json.dumps(value, default=default))
+    return jsonable(value, other="error")
 
 
 @dataclass(frozen=True)
@@ -89,7 +77,7 @@ class LogMeta:
     subjects: dict = field(default_factory=dict)
     notes: tuple[str, ...] = ()
     schema_version: int = SCHEMA_VERSION
-    modfit_version: str = modfit.__version__
+    modfit_version: str = modfit_version()
 
     def __post_init__(self) -> None:
         mods = []

@@ -28,7 +28,7 @@ from mcap.records import Channel, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-import modfit
+from modfit.common import modfit_version
 from modfit.errors import LogFormatError
 from modfit.formats.atomic import atomic_write
 from modfit.formats.log import BehaviourLog, LogMeta
@@ -145,7 +145,7 @@ def write_mcap_log(log: BehaviourLog, path: str | os.PathLike, *, episodes: bool
     with atomic_write(path, "wb") as f:
         writer = Writer(f, chunk_size=CHUNK_SIZE, compression=compression)
         try:
-            writer.start(profile=PROFILE, library=f"modfit {modfit.__version__}")
+            writer.start(profile=PROFILE, library=f"modfit {modfit_version()}")
             writer.add_metadata(METADATA_NAME, meta_record)
             step_schema = writer.register_schema(
                 STEP_SCHEMA, "jsonschema", json.dumps(_step_schema(log)).encode()

@@ -254,6 +254,50 @@ class AgentModel:
         )
         return logp
 
+    # -- the model protocol (modfit.protocol.Model) -----------------------------
+    @property
+    def fit_by_condition(self) -> bool:
+        """Learners fit all of a subject's steps at once."""
+        return False
+
+    def parameters_for(self, meta=None) -> tuple[Parameter, ...]:
+        """The declared parameters (the same for every log)."""
+        return self.parameters()
+
+    def simulation_values(self, task_name: str, task, params: dict) -> dict:
+        """The task's agent defaults (``TASK_AGENT_DEFAULTS``), then ``params``.
+
+        Raises
+        ------
+        ModelSpecError
+            A name that is neither a parameter nor an agent setting.
+        """
+        from modfit.simulate import TASK_AGENT_DEFAULTS
+
+        known = set(self.parameter_names) | (set(AgentConfig.__dataclass_fields__) - {"extra"})
+        unknown = sorted(set(params) - known)
+        if unknown:
+            raise ModelSpecError(
+                f"model {self.name!r} has no setting {', '.join(map(repr, unknown))}; "
+                f"its settings: {', '.join(sorted(known))}"
+            )
+        return {**TASK_AGENT_DEFAULTS.get(task_name, {}), **params}
+
+    def simulate(self, task, values: dict, n_episodes: int, seed):
+        """One learning subject in ``task`` (:func:`modfit.simulate.run_agent`)."""
+        from modfit.simulate import run_agent
+
+        return run_agent(task, self.config(values), n_episodes, seed, adapter=self.make_adapter())
+
+    def simulated_params(self, values: dict) -> dict:
+        """Every parameter's value in a simulation at ``values`` (defaults filled in)."""
+        cfg = self.config(values)
+        return {p: getattr(cfg, p) for p in self.parameter_names}
+
+    def simulation_record(self, values: dict) -> dict:
+        """The agent's full settings at ``values``, for the log's generator record."""
+        return self.config(values).as_dict()
+
 
 BANDIT_SETTINGS = {"beta": 1.0, "gamma": 0.0}
 

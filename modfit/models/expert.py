@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from itertools import combinations
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
@@ -376,6 +377,93 @@ class ExpertModel:
         w = np.array([float(params[f"w_{m}"]) for m in modules])
         g = np.array([float(params[f"gamma_{m}"]) for m in modules])
         return w, g, float(params.get("kappa", 0.0))
+
+    # -- the model protocol (modfit.protocol.Model) -----------------------------
+    def simulation_values(self, task_name: str, task, params: dict) -> dict:
+        """The declared defaults for ``task``'s modules, then ``params``.
+
+        Raises
+        ------
+        ModelSpecError
+            Another task than the walkway, or a name that is not a parameter.
+        """
+        if task_name != "walkway":
+            raise ModelSpecError(f"model {self.name!r} simulates the walkway task only")
+        if self.values == "value-iteration":
+            raise ModelSpecError(
+                f"model {self.name!r} cannot be simulated yet (its value-iteration module "
+                "values are a likelihood only); simulate 'walkway-expert' instead"
+            )
+        declared = self.parameters_for(task)
+        values = {p.name: p.default for p in declared}
+        unknown = sorted(set(params) - set(values))
+        if unknown:
+            raise ModelSpecError(
+                f"model {self.name!r} has no parameter {unknown}; "
+                f"its parameters: {', '.join(p.name for p in declared)}"
+            )
+        values.update(params)
+        return values
+
+    def turn_logprobs(
+        self, values: dict, modules: tuple[str, ...], fields: dict, settings: dict
+    ) -> np.ndarray:
+        """Log-probability of each candidate turn in one scene, as the likelihood scores it.
+
+        Parameters
+        ----------
+        values : dict
+            Every parameter's value (:meth:`simulation_values`).
+        modules : tuple of str
+            The walkway's module names.
+        fields : dict
+            The scene: ``d_<module>`` and ``angle_<module>`` of each module
+            (the walkway task's ``raw_fields()``).
+        settings : dict
+            The walkway's settings (turns, step length, radii, path width).
+
+        Returns
+        -------
+        ndarray [A]
+        """
+        names = list(modules)
+        w, g, kappa = self._arrays(values, names)
+        geo = geometry_settings(SimpleNamespace(settings=settings))
+        turns = geo["turns"]
+        D = np.empty((1, len(names), len(turns)))
+        for j, m in enumerate(names):
+            D[0, j] = distances_after_turns(
+                [fields[f"d_{m}"]],
+                [fields[f"angle_{m}"]],
+                turns,
+                geo["step_len"],
+                radius=geo["radii"].get(m, 0.0),
+                path=(m == "path"),
+                half_width=geo["half_width"],
+                lookahead=geo["lookahead"],
+            )[0]
+        present = ~np.isnan(D[0, :, 0])
+        sign = np.array([module_sign(m) for m in names])
+        u = np.empty(len(turns))
+        kernels.expert_utilities(
+            w, np.log(g), sign, kappa, D, present, self.turn_utility(turns, values.get("nu")),
+            0, u,
+        )
+        return u - (u.max() + np.log(np.exp(u - u.max()).sum()))
+
+    def simulate(self, task, values: dict, n_episodes: int, seed):
+        """One expert walker in ``task`` (:func:`modfit.simulate_expert.run_expert`)."""
+        from modfit.simulate_expert import run_expert
+
+        return run_expert(task, self, values, n_episodes, seed)
+
+    def simulated_params(self, values: dict) -> dict:
+        """The parameter values of a simulation (all of them are given)."""
+        return dict(values)
+
+    def simulation_record(self, values: dict) -> None:
+        """Expert walkers have no agent settings beyond their parameters."""
+        return None
 
 
 def _add_module_mdps(data: ExpertData, frame: pd.DataFrame, geo: dict) -> None:

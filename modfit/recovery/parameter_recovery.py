@@ -162,7 +162,7 @@ def run_item(item: WorkItem) -> dict:
         lines when the simulation or a fit raised).
     """
     from modfit.fit import fit
-    from modfit.simulate import simulate_log
+    from modfit.simulation import simulate_log
 
     t0 = time.perf_counter()
     rec: dict = {
@@ -263,7 +263,7 @@ def check_simulable(task: str, model: str, task_settings: dict, space: Parameter
     """Refuse early (UserError) a model ``simulate_log`` cannot simulate in ``task``."""
     if space.kind == "learner":
         return
-    from modfit.simulate import simulate_log
+    from modfit.simulation import simulate_log
 
     try:
         values = {**space.held, **{n: float(np.mean(space.bounds[n])) for n in space.free}}

@@ -22,8 +22,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from modfit.common import jsonable, versions
 from modfit.errors import UserError
 from modfit.formats.atomic import atomic_write
 
@@ -31,50 +30,6 @@ __all__ = ["StudyStore", "jsonable", "versions"]
 
 FORMAT = "modfit.recovery/1"
 _SAFE = re.compile(r"[^A-Za-z0-9_.@-]+")
-
-
-def jsonable(obj: Any) -> Any:
-    """``obj`` as plain JSON data (numpy scalars and arrays, tuples; NaN kept as NaN)."""
-    if isinstance(obj, Mapping):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return jsonable(obj.tolist())
-    if isinstance(obj, np.bool_ | bool):
-        return bool(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.floating | float):
-        return float(obj)
-    if obj is None or isinstance(obj, str | int):
-        return obj
-    return str(obj)
-
-
-def versions() -> dict[str, str]:
-    """Versions of modfit and the libraries that shape the numbers."""
-    import platform
-
-    import pandas as pd
-    import scipy
-
-    import modfit
-
-    out = {
-        "modfit": modfit.__version__,
-        "numpy": np.__version__,
-        "scipy": scipy.__version__,
-        "pandas": pd.__version__,
-        "python": platform.python_version(),
-    }
-    try:
-        import numba
-
-        out["numba"] = numba.__version__
-    except ImportError:  # pragma: no cover
-        pass
-    return out
 
 
 def _canonical(obj: Any) -> str:

@@ -104,6 +104,7 @@ class BanditTask(ModularTask):
     """
 
     metadata: ClassVar[dict[str, Any]] = {
+        "default_model": "bandit",  # simulated unless a model is named
         "paper": "k-armed Bernoulli bandit with restless (drifting) arms",
         "chapter_settings": {},
         "modfit_defaults": {

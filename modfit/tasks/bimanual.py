@@ -51,6 +51,7 @@ class BimanualTask(ModularTask):
     """
 
     metadata: ClassVar[dict[str, Any]] = {
+        "default_model": "bimanual-decomposed",  # simulated unless a model is named
         "paper": "Gershman, Pesaran & Daw (2009) J. Neurosci. 29:13524",
         "chapter_settings": {
             "hands": 2,

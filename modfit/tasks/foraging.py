@@ -205,6 +205,7 @@ class ForagingTask(ModularTask):
     """
 
     metadata: ClassVar[dict[str, Any]] = {
+        "default_model": "modular",  # simulated unless a model is named
         "paper": "Rothkopf & Ballard (2013) sec. 6.2, after Singh & Cohn (1998)",
         "chapter_settings": {
             "grid": "5x5",

@@ -116,6 +116,7 @@ class GridworldTask(ModularTask):
     """
 
     metadata: ClassVar[dict[str, Any]] = {
+        "default_model": "modular",  # simulated unless a model is named
         "paper": (
             "Rothkopf & Ballard (2013) sec. 6.1, after Chang, Ho & Kaelbling (2004) and "
             "Sutton & Barto (1998) example 3.5"

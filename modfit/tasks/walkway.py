@@ -286,6 +286,7 @@ class WalkwayTask(ModularTask):
     """
 
     metadata: ClassVar[dict[str, Any]] = {
+        "default_model": "modular",  # simulated unless a model is named
         "paper": (
             "Rothkopf & Ballard (2013) sec. 6.3, after Sprague, Ballard & Robinson (2007), "
             "ACM Trans. Appl. Percept. 4(2)"

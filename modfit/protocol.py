@@ -1,0 +1,84 @@
+"""The one interface every modfit model implements; this module imports nothing of modfit's.
+
+A model is a declaration (HSSM-style): its parameters, how it reads one
+subject of a log, its likelihood (and gradient) as a
+:class:`~modfit.models.spec.ModelSpec`, and how it behaves in a task. The
+fitters, the simulator, the predictions and the recovery studies use only
+these members, so a new kind of model is one new class, not a new code path.
+Learners (:class:`~modfit.models.agent_models.AgentModel`) and expert walkers
+(:class:`~modfit.models.expert.ExpertModel`) both satisfy it (a test checks).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = ["Model"]
+
+
+@runtime_checkable
+class Model(Protocol):
+    """What the fitters, the simulator and the recovery studies ask of a model.
+
+    Attributes
+    ----------
+    name : str
+        The model's name on the command line and in result tables.
+    kind : str
+        ``"learner"`` or ``"expert"`` (recorded in results; never branched on).
+    description : str
+        One line.
+    fit_by_condition : bool
+        Fit each subject's conditions separately unless told otherwise.
+    """
+
+    name: str
+    kind: str
+    description: str
+
+    @property
+    def fit_by_condition(self) -> bool: ...
+
+    def parameters_for(self, meta: Any = None) -> tuple[Any, ...]:
+        """The declared parameters (``Parameter``) for a log's (or task's) meta."""
+        ...
+
+    def default_free_for(self, meta: Any = None) -> tuple[str, ...]:
+        """Parameters fitted unless the user says otherwise."""
+        ...
+
+    def check_log(self, log: Any) -> None:
+        """Refuse (``ModelSpecError``) a log this model cannot score, saying why."""
+        ...
+
+    def prepare(self, log: Any, subject: str) -> Any:
+        """One subject's steps in the form the likelihood reads."""
+        ...
+
+    def spec(self, meta: Any = None) -> Any:
+        """The likelihood (and gradient) as a ``ModelSpec``."""
+        ...
+
+    def step_logprobs(self, params: Mapping[str, float], data: Any) -> np.ndarray:
+        """Per-step log-probability of the observed action(s) at ``params``."""
+        ...
+
+    def simulation_values(
+        self, task: Any, defaults: Mapping[str, Any], params: Mapping[str, Any]
+    ) -> dict[str, Any]:
+        """Every setting a simulation of ``task`` uses: declared defaults, then
+        ``defaults`` (the task's), then ``params``; refuse unknown names."""
+        ...
+
+    def simulate(
+        self, task: Any, values: Mapping[str, Any], n_episodes: int, seed: np.random.SeedSequence
+    ) -> Any:
+        """One subject's ``Trajectory`` in ``task`` at ``values``."""
+        ...
+
+    def simulated_params(self, values: Mapping[str, Any]) -> dict[str, Any]:
+        """The parameter values a simulation used, as recorded in the log."""
+        ...
