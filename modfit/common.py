@@ -20,22 +20,30 @@ import numpy as np
 __all__ = ["child_seeds", "did_you_mean", "jsonable", "modfit_version", "versions"]
 
 
-def did_you_mean(name: str, choices: Iterable[str], cutoff: float = 0.6) -> str:
-    """``" (did you mean 'x'?)"`` for the choice closest to ``name``, or ``""``.
+def did_you_mean(
+    name: str,
+    choices: Iterable[str],
+    cutoff: float = 0.6,
+    form: str = " (did you mean {!r}?)",
+) -> str:
+    """The hint ``" (did you mean 'x'?)"`` for the choice closest to ``name``, or ``""``.
 
     Parameters
     ----------
     name : str
         What the user typed.
     choices : iterable of str
-        The valid names.
+        The valid names (``name`` itself is never suggested).
     cutoff : float
         Similarity below which no choice is suggested (:func:`difflib.get_close_matches`).
+    form : str
+        The hint, with ``{!r}`` where the suggestion goes.
     """
     import difflib
 
-    near = difflib.get_close_matches(str(name), [str(c) for c in choices], n=1, cutoff=cutoff)
-    return f" (did you mean {near[0]!r}?)" if near else ""
+    valid = [str(c) for c in choices if str(c) != str(name)]
+    near = difflib.get_close_matches(str(name), valid, n=1, cutoff=cutoff)
+    return form.format(near[0]) if near else ""
 
 
 def child_seeds(

@@ -39,8 +39,8 @@ def prepare_datasets(
     missing = [s for s in subjects if s not in log.subjects]
     if missing:
         raise UserError(f"{log.path} has no subject(s) {missing}; it has {log.subjects[:10]}")
-    if by_condition is None:
-        by_condition = model.fit_by_condition
+    if by_condition is None:  # the model's choice, where the log has conditions
+        by_condition = model.fit_by_condition and "condition" in log.steps.columns
     if by_condition and "condition" not in log.steps.columns:
         raise UserError(f"a per-condition fit needs a 'condition' column; {log.path} has none")
     datasets, keys, failed = {}, {}, {}
@@ -110,8 +110,9 @@ def fit(
     subjects : list of str, optional
         Fit only these subjects.
     by_condition : bool, optional
-        One fit per subject and condition (default: the model's choice, e.g.
-        the walkway expert model fits each instructed condition separately).
+        One fit per subject and condition (default: the model's choice where
+        the log has a ``condition`` column, e.g. the walkway expert model fits
+        each instructed condition separately).
     progress : bool
         Progress bar over subjects.
     map_fn : callable

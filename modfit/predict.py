@@ -8,10 +8,11 @@ import pandas as pd
 from modfit.agent.spec import index_within_runs
 from modfit.errors import UserError
 from modfit.fit import prepare_datasets
+from modfit.formats.log import BehaviourLog
 from modfit.models.registry import get_model
 
 
-def predict(log, fits: pd.DataFrame, model: str | None = None) -> pd.DataFrame:
+def predict(log: BehaviourLog, fits: pd.DataFrame, model: str | None = None) -> pd.DataFrame:
     """Log-probability of each observed step under each subject's fitted parameters.
 
     Parameters
@@ -25,8 +26,8 @@ def predict(log, fits: pd.DataFrame, model: str | None = None) -> pd.DataFrame:
     Returns
     -------
     DataFrame
-        ``subject, condition, episode, step, logp`` and, for models that give
-        them, the probability of every action (``p_<action>``).
+        ``subject, condition, episode, step, logp`` and ``p``, the
+        probability of the observed action(s).
     """
     names = sorted(fits["model"].unique())
     if model is None:
@@ -54,9 +55,6 @@ def predict(log, fits: pd.DataFrame, model: str | None = None) -> pd.DataFrame:
         frame = pd.DataFrame(
             {"subject": subject, "condition": cond, "episode": episode, "step": step, "logp": logp}
         )
-        extra = getattr(m, "step_table", None)
-        if extra is not None:
-            frame = pd.concat([frame, extra(params, data)], axis=1)
         out.append(frame)
     if not out:
         raise UserError(f"no subject of {log.path} has a fit of model {model!r}")

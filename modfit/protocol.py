@@ -67,10 +67,11 @@ class Model(Protocol):
         ...
 
     def simulation_values(
-        self, task: Any, defaults: Mapping[str, Any], params: Mapping[str, Any]
+        self, task_name: str, task: Any, params: Mapping[str, Any]
     ) -> dict[str, Any]:
-        """Every setting a simulation of ``task`` uses: declared defaults, then
-        ``defaults`` (the task's), then ``params``; refuse unknown names."""
+        """Every setting a simulation of ``task`` uses, ``params`` on top of the
+        model's defaults for the task; refuse (``ModelSpecError``) unknown names
+        and tasks the model cannot simulate."""
         ...
 
     def simulate(
@@ -81,4 +82,8 @@ class Model(Protocol):
 
     def simulated_params(self, values: Mapping[str, Any]) -> dict[str, Any]:
         """The parameter values a simulation used, as recorded in the log."""
+        ...
+
+    def simulation_record(self, values: Mapping[str, Any]) -> dict[str, Any] | None:
+        """Settings beyond the parameters (a learner's agent settings), or ``None``."""
         ...

@@ -445,9 +445,24 @@ def test_registry_errors_list_what_exists():
 
 
 def test_registry_walkway_is_lazy():
-    try:
-        task = make_task("walkway")
-    except UserError as exc:  # walkway.py not written yet
-        assert "walkway" in str(exc)
-    else:
-        assert task.modules
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from modfit.tasks.registry import make_task; "
+        "assert 'modfit.tasks.walkway' not in sys.modules, 'imported before use'; "
+        "t = make_task('walkway'); "
+        "assert 'modfit.tasks.walkway' in sys.modules; "
+        "print(','.join(m.name for m in t.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "path,obstacle,litter"
+
+
+def test_registry_names_a_missing_task_module(monkeypatch):
+    from modfit.tasks import registry
+
+    monkeypatch.setitem(registry._TASK_CLASSES, "walkway", ("modfit.tasks.no_such", "X"))
+    with pytest.raises(UserError, match="task 'walkway' is not available"):
+        make_task("walkway")

@@ -13,44 +13,15 @@ Reading the reports: ``docs/checks.md``.
 
 from __future__ import annotations
 
-import warnings
-
-
-class SolverStatusError(RuntimeError):
-    """The convex solver did not certify an optimum (its status is in the message)."""
-
-
-def check_status(status: str, what: str) -> None:
-    """Accept ``optimal``; warn on ``optimal_inaccurate``; raise on anything else.
-
-    Parameters
-    ----------
-    status : str
-        ``cvxpy.Problem.status`` after ``solve``.
-    what : str
-        The problem, named in the warning or error.
-    """
-    if status == "optimal":
-        return
-    if status == "optimal_inaccurate":
-        warnings.warn(
-            f"{what}: the solver reports 'optimal_inaccurate'; the optimum is not certified "
-            "to full accuracy",
-            RuntimeWarning,
-            stacklevel=3,
-        )
-        return
-    raise SolverStatusError(f"{what}: the solver did not find an optimum (status {status!r})")
-
-
-from modfit.checks.decompose import Decomposition, decompose, online_estimates  # noqa: E402
-from modfit.checks.identifiability import Identifiability, analyse_design, build_design  # noqa: E402
-from modfit.checks.softmax_certify import (  # noqa: E402
+from modfit.checks.decompose import Decomposition, decompose, online_estimates
+from modfit.checks.identifiability import Identifiability, analyse_design, build_design
+from modfit.checks.softmax_certify import (
     Certificate,
     certification_gap,
     certify_softmax_weights,
     softmax_loglik,
 )
+from modfit.checks.status import SolverStatusError, check_status
 
 __all__ = [
     "Certificate",

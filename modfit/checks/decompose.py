@@ -27,8 +27,8 @@ import scipy.sparse as sp
 from modfit.agent.agent import kalman_size, table_shape
 from modfit.agent.config import AgentConfig
 from modfit.agent.spec import ModuleSpec, ReplayData
-from modfit.checks import check_status
 from modfit.checks.identifiability import Identifiability, analyse_design, build_design
+from modfit.checks.status import check_status
 from modfit.errors import UserError
 from modfit.kernels import agent as kernels
 
@@ -283,7 +283,7 @@ def _solve_least_squares(A: sp.csr_matrix, G: np.ndarray, bounds, nonneg: bool, 
     try:
         prob.solve(solver=solver)
     except cp.error.SolverError as exc:
-        from modfit.checks import SolverStatusError
+        from modfit.checks.status import SolverStatusError
 
         raise SolverStatusError(f"reward decomposition: solver {solver} failed: {exc}") from exc
     elapsed = time.perf_counter() - t0

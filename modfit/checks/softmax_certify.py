@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import logsumexp
 
-from modfit.checks import SolverStatusError, check_status
+from modfit.checks.status import SolverStatusError, check_status
 from modfit.errors import UserError
 
 

@@ -9,7 +9,6 @@ they were read.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import json
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -19,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from modfit.agent.spec import ModuleSpec, ReplayData
-from modfit.common import jsonable, modfit_version
+from modfit.common import did_you_mean, jsonable, modfit_version
 from modfit.errors import LogFormatError, UserError
 
 SCHEMA_VERSION = 1
@@ -150,9 +149,7 @@ class LogMeta:
         known = [f.name for f in dataclasses.fields(cls)]
         for key in data:
             if key not in known:
-                near = difflib.get_close_matches(key, known, n=1)
-                hint = f" (did you mean {near[0]!r}?)" if near else ""
-                raise fail(f"unknown log metadata field {key!r}{hint}", key)
+                raise fail(f"unknown log metadata field {key!r}{did_you_mean(key, known)}", key)
         for key in ("task", "modules", "shared_actions"):
             if key not in data:
                 raise fail(f"log metadata has no {key!r}", key)

@@ -8,12 +8,12 @@ MCAP message index), the column, what was expected and what was found.
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
+from modfit.common import did_you_mean
 from modfit.errors import LogFormatError
 from modfit.formats.log import LogMeta
 
@@ -182,9 +182,7 @@ def _normalise_info(s: pd.Series) -> pd.Series:
 
 def _column_error(name: str, cols: dict[str, Column], meta: LogMeta, ck: _Checker) -> None:
     valid = [c for c in cols]
-    near = difflib.get_close_matches(name, valid + ["info_" + name], n=1, cutoff=0.6)
-    near = [n for n in near if n != "info_" + name]
-    hint = f"; did you mean {near[0]!r}?" if near else ""
+    hint = did_you_mean(name, valid, form="; did you mean {!r}?")
     extra = ""
     if name == "action" and not meta.shared_actions:
         extra = " (this log has separate action spaces: one action_<module> column per module)"
@@ -324,8 +322,7 @@ def validate_steps(
         for part in parts:
             if part not in index:
                 row = ck.first(act_codes == u)
-                near = difflib.get_close_matches(part, list(index), n=1)
-                hint = f"; did you mean {near[0]!r}?" if near else ""
+                hint = did_you_mean(part, index, form="; did you mean {!r}?")
                 what = "an empty module name" if part == "" else f"unknown module {part!r}"
                 ck.fail(
                     f"{what} in active set {text!r}; expected names from "

@@ -15,7 +15,6 @@ True
 
 from __future__ import annotations
 
-import difflib
 import math
 import re
 from dataclasses import dataclass, fields
@@ -24,6 +23,7 @@ from typing import ClassVar
 import numpy as np
 from scipy import special, stats
 
+from modfit.common import did_you_mean
 from modfit.errors import ModelSpecError
 
 __all__ = [
@@ -350,8 +350,7 @@ def parse_prior(text: str) -> Prior:
     name, body = m.group(1), m.group(2)
     cls = PRIORS.get(name.lower())
     if cls is None:
-        close = difflib.get_close_matches(name.lower(), PRIORS, n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        hint = did_you_mean(name.lower(), PRIORS)
         raise ModelSpecError(
             f"unknown distribution {name!r}{hint}; known: {', '.join(PRIORS)}"
         )

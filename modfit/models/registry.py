@@ -2,33 +2,39 @@
 
 from __future__ import annotations
 
+from modfit.common import did_you_mean
 from modfit.errors import ModelSpecError
-from modfit.models.agent_models import AGENT_MODELS
+from modfit.protocol import Model
 
 
-def _all_models() -> dict:
-    models = dict(AGENT_MODELS)
-    try:
-        from modfit.models.expert import EXPERT_MODELS
-    except ModuleNotFoundError:
-        EXPERT_MODELS = {}
+def _all_models() -> dict[str, Model]:
+    from modfit.models.agent_models import AGENT_MODELS
+    from modfit.models.expert import EXPERT_MODELS
+
+    models: dict[str, Model] = dict(AGENT_MODELS)
     models.update(EXPERT_MODELS)
     return models
 
 
 def model_names() -> tuple[str, ...]:
+    """The names of every registered model, learners first."""
     return tuple(_all_models())
 
 
-def get_model(name: str, kind: str | None = None):
-    """The model declared as ``name``; ``kind`` restricts to ``learner`` or ``expert``."""
+def get_model(name: str, kind: str | None = None) -> Model:
+    """The model declared as ``name``; ``kind`` restricts to ``learner`` or ``expert``.
+
+    Raises
+    ------
+    ModelSpecError
+        An unknown name (with the closest one and the list), or a model of
+        another kind than ``kind``.
+    """
     models = _all_models()
     if name not in models:
-        import difflib
-
-        near = difflib.get_close_matches(name, models, n=1)
-        hint = f" (did you mean {near[0]!r}?)" if near else ""
-        raise ModelSpecError(f"unknown model {name!r}{hint}; models: {', '.join(models)}")
+        raise ModelSpecError(
+            f"unknown model {name!r}{did_you_mean(name, models)}; models: {', '.join(models)}"
+        )
     model = models[name]
     if kind is not None and model.kind != kind:
         raise ModelSpecError(f"model {name!r} is an {model.kind} model; expected a {kind} model")

@@ -19,13 +19,13 @@ in one call.
 
 from __future__ import annotations
 
-import difflib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from modfit.common import did_you_mean
 from modfit.errors import ModelSpecError
 from modfit.models.parameters import Parameter
 
@@ -51,9 +51,7 @@ def default_n_obs(data: Any) -> int:
 
 
 def _closest(name: str, valid: Sequence[str]) -> str:
-    close = difflib.get_close_matches(name, list(valid), n=1, cutoff=0.4)
-    hint = f" (did you mean {close[0]!r}?)" if close else ""
-    return f"{hint}; parameters are: {', '.join(valid)}"
+    return f"{did_you_mean(name, valid, cutoff=0.4)}; parameters are: {', '.join(valid)}"
 
 
 @dataclass(frozen=True)
