@@ -265,7 +265,8 @@ class AgentModel:
         return self.parameters()
 
     def simulation_values(self, task_name: str, task, params: dict) -> dict:
-        """The task's agent defaults (``TASK_AGENT_DEFAULTS``), then ``params``.
+        """The task's agent defaults (``TASK_AGENT_DEFAULTS``) where the model
+        fixes no setting of its own, then ``params``.
 
         Raises
         ------
@@ -281,7 +282,8 @@ class AgentModel:
                 f"model {self.name!r} has no setting {', '.join(map(repr, unknown))}; "
                 f"its settings: {', '.join(sorted(known))}"
             )
-        return {**TASK_AGENT_DEFAULTS.get(task_name, {}), **params}
+        task_defaults = TASK_AGENT_DEFAULTS.get(task_name, {})
+        return {**{k: v for k, v in task_defaults.items() if k not in self.settings}, **params}
 
     def simulate(self, task, values: dict, n_episodes: int, seed):
         """One learning subject in ``task`` (:func:`modfit.simulate.run_agent`)."""

@@ -89,18 +89,19 @@ TASK_DEFAULT_FREE: dict[tuple[str, str], tuple[str, ...]] = {
 }
 
 
-def _light_meta(task: str, task_settings: Mapping | None):
-    """What a model declaration reads of a log's meta, from the task itself."""
+def _task_and_meta(task: str, task_settings: Mapping | None):
+    """The task, and what a model declaration reads of a log's meta, from the task itself."""
     from modfit.tasks.registry import make_task
 
     t = make_task(task, **dict(task_settings or {}))
-    return SimpleNamespace(
+    meta = SimpleNamespace(
         task=task,
         modules=tuple(t.modules),
         module_names=tuple(m.name for m in t.modules),
         shared_actions=bool(t.shared_actions),
         settings=dict(t.settings),
     )
+    return t, meta
 
 
 def default_distribution(model: str, task: str, name: str, prior: str | None) -> str | None:
@@ -206,13 +207,12 @@ def parameter_space(
         that is not free, or a free parameter without any distribution.
     """
     from modfit.models.registry import get_model
-    from modfit.simulate import TASK_AGENT_DEFAULTS
 
     try:
         m = get_model(model)
     except ModelSpecError as exc:
         raise UserError(str(exc)) from exc
-    meta = _light_meta(task, task_settings) if m.kind == "expert" else None
+    task_obj, meta = _task_and_meta(task, task_settings)
     spec = m.spec(meta)
     params = {p.name: p for p in spec.parameters}
     names = tuple(params)
@@ -266,15 +266,18 @@ def parameter_space(
             raise UserError(f"--param-dist {n}: {exc}") from exc
         dists[n] = str(prior)
 
-    task_defaults = TASK_AGENT_DEFAULTS.get(task, {})
+    try:  # what a simulation of the task would use (a fit-only model: the declared defaults)
+        simulated = m.simulation_values(task, task_obj, {})
+    except ModelSpecError:
+        simulated = {}
     held = {}
     for n, p in params.items():
         if n in free_list:
             continue
         if n in fixed:
             held[n] = float(fixed[n])
-        elif m.kind == "learner" and n in task_defaults and n not in getattr(m, "settings", {}):
-            held[n] = float(task_defaults[n])
+        elif n in simulated:
+            held[n] = float(simulated[n])
         else:
             held[n] = float(p.default)
     return ParameterSpace(

@@ -34,18 +34,18 @@ import pandas as pd
 from modfit.errors import UserError
 from modfit.recovery.distributions import draw_parameters, parameter_space
 from modfit.recovery.executors import Executor
-from modfit.recovery.parameter_recovery import (
+from modfit.recovery.store import StudyStore, jsonable
+from modfit.recovery.study import (
     FitSpec,
     WorkItem,
-    _write_csv,
     check_simulable,
     length_settings,
     run_study,
     streams,
     subject_ids,
     subject_seeds,
+    write_csv,
 )
-from modfit.recovery.store import StudyStore, jsonable
 
 __all__ = ["model_recovery", "ModelRecovery", "fits_table", "winners_table", "matrices"]
 
@@ -302,12 +302,12 @@ def model_recovery(
 def write_outputs(result: ModelRecovery, store: StudyStore, plots: bool = True) -> None:
     """Write the tables, heatmaps and ``study.json`` of a model-recovery study."""
     d = store.dir
-    _write_csv(result.fits_, d / "fits.csv")
-    _write_csv(result.winners_, d / "winners.csv")
+    write_csv(result.fits_, d / "fits.csv")
+    write_csv(result.winners_, d / "winners.csv")
     outputs = ["fits.csv", "winners.csv"]
     for ev in ("bic", "lme"):
         for kind in ("confusion", "inversion", "counts"):
-            _write_csv(getattr(result, f"{kind}_{ev}_"), d / f"{kind}_{ev}.csv", index=True)
+            write_csv(getattr(result, f"{kind}_{ev}_"), d / f"{kind}_{ev}.csv", index=True)
             outputs.append(f"{kind}_{ev}.csv")
         if plots:
             from modfit.recovery.plots import matrix_heatmaps
