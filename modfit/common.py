@@ -66,7 +66,8 @@ def child_seeds(
         return list(seed)
     if isinstance(seed, np.random.SeedSequence):
         return seed.spawn(n)
-    return np.random.SeedSequence(seed).spawn(n)
+    entropy: Any = seed  # an int or None here
+    return np.random.SeedSequence(entropy).spawn(n)
 
 
 def jsonable(obj: Any, non_finite: str = "keep", other: str = "str") -> Any:

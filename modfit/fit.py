@@ -45,7 +45,7 @@ def prepare_datasets(
         raise UserError(f"a per-condition fit needs a 'condition' column; {log.path} has none")
     datasets, keys, failed = {}, {}, {}
     for s in subjects:
-        parts = [(s, None, log)]
+        parts: list[tuple[str, str | None, BehaviourLog]] = [(s, None, log)]
         if by_condition:
             sub = log.subset([s])
             parts = [

@@ -11,7 +11,6 @@ Learners (:class:`~modfit.models.agent_models.AgentModel`) and expert walkers
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -35,18 +34,23 @@ class Model(Protocol):
         Fit each subject's conditions separately unless told otherwise.
     """
 
-    name: str
-    kind: str
-    description: str
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def kind(self) -> str: ...
+
+    @property
+    def description(self) -> str: ...
 
     @property
     def fit_by_condition(self) -> bool: ...
 
-    def parameters_for(self, meta: Any = None) -> tuple[Any, ...]:
+    def parameters_for(self, meta: Any) -> tuple[Any, ...]:
         """The declared parameters (``Parameter``) for a log's (or task's) meta."""
         ...
 
-    def default_free_for(self, meta: Any = None) -> tuple[str, ...]:
+    def default_free_for(self, meta: Any) -> tuple[str, ...]:
         """Parameters fitted unless the user says otherwise."""
         ...
 
@@ -58,16 +62,16 @@ class Model(Protocol):
         """One subject's steps in the form the likelihood reads."""
         ...
 
-    def spec(self, meta: Any = None) -> Any:
+    def spec(self, meta: Any) -> Any:
         """The likelihood (and gradient) as a ``ModelSpec``."""
         ...
 
-    def step_logprobs(self, params: Mapping[str, float], data: Any) -> np.ndarray:
+    def step_logprobs(self, params: dict, data: Any) -> np.ndarray:
         """Per-step log-probability of the observed action(s) at ``params``."""
         ...
 
     def simulation_values(
-        self, task_name: str, task: Any, params: Mapping[str, Any]
+        self, task_name: str, task: Any, params: dict
     ) -> dict[str, Any]:
         """Every setting a simulation of ``task`` uses, ``params`` on top of the
         model's defaults for the task; refuse (``ModelSpecError``) unknown names
@@ -75,15 +79,15 @@ class Model(Protocol):
         ...
 
     def simulate(
-        self, task: Any, values: Mapping[str, Any], n_episodes: int, seed: np.random.SeedSequence
+        self, task: Any, values: dict, n_episodes: int, seed: np.random.SeedSequence
     ) -> Any:
         """One subject's ``Trajectory`` in ``task`` at ``values``."""
         ...
 
-    def simulated_params(self, values: Mapping[str, Any]) -> dict[str, Any]:
+    def simulated_params(self, values: dict) -> dict[str, Any]:
         """The parameter values a simulation used, as recorded in the log."""
         ...
 
-    def simulation_record(self, values: Mapping[str, Any]) -> dict[str, Any] | None:
+    def simulation_record(self, values: dict) -> dict[str, Any] | None:
         """Settings beyond the parameters (a learner's agent settings), or ``None``."""
         ...

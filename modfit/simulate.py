@@ -11,6 +11,7 @@ here (``info_logp``).
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -167,7 +168,7 @@ def trajectory_frame(
     active_str = np.array(
         ["|".join(n for n, a in zip(names, row, strict=True) if a) for row in d.active]
     )
-    cols: dict[str, object] = {
+    cols: dict[str, Any] = {
         "subject": np.full(T, str(subject), dtype=object),
         "episode": d.episode,
         "step": step,

@@ -7,6 +7,8 @@ Every model is simulated through the model protocol (:class:`modfit.protocol.Mod
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pandas as pd
 
@@ -22,7 +24,8 @@ __all__ = ["default_model", "simulate_log"]
 
 def default_model(task_name: str) -> str:
     """The model a task is simulated with unless one is named (the task's ``metadata``)."""
-    return str(task_class(task_name).metadata["default_model"])
+    cls: Any = task_class(task_name)
+    return str(cls.metadata["default_model"])
 
 
 def simulate_log(
@@ -133,5 +136,6 @@ def simulate_log(
 def _seed_record(seed: int | np.random.SeedSequence | None) -> int | dict | None:
     """A seed as JSON: an int, or a SeedSequence's entropy and spawn key."""
     if isinstance(seed, np.random.SeedSequence):
-        return {"entropy": int(seed.entropy), "spawn_key": list(seed.spawn_key)}
+        entropy: Any = seed.entropy  # an int, as numpy makes it
+        return {"entropy": int(entropy), "spawn_key": list(seed.spawn_key)}
     return seed

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pandas as pd
 import pytest
@@ -234,16 +232,11 @@ def big_log(n_steps: int = 100_000, ep_len: int = 20) -> pd.DataFrame:
     )
 
 
-def test_validation_is_fast():
+def test_a_large_log_validates_and_replays():
+    # its speed: benchmarks/validate.py (a timed assertion here fails on a busy machine)
     df = big_log()
-    t0 = time.perf_counter()
     log = BehaviourLog(df, SHARED)
-    elapsed = time.perf_counter() - t0
-    assert elapsed < 0.5, elapsed
-    t0 = time.perf_counter()
-    for s in log.subjects:
-        log.replay_data(s)
-    assert time.perf_counter() - t0 < 0.5
+    assert sum(log.replay_data(s).n_steps for s in log.subjects) == len(df)
     r = log.replay_data("s3")
     assert r.n_steps == 10_000
     assert (

@@ -12,16 +12,13 @@ import math
 import os
 import re
 import shutil
-import sys
 from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:  # paper/ is not an installed package: run from the repository
-    sys.path.insert(0, str(REPO))
+from paper import build as pb  # paper/ is run from a clone (pytest's pythonpath = ["."])
 
-from paper import build as pb  # noqa: E402
+REPO = Path(__file__).resolve().parents[1]
 
 WALKWAY_DATA = REPO.parent / "shared" / "data" / "walkway-vr"
 
@@ -71,7 +68,7 @@ def test_from_outputs_rebuilds_fast(quick_build, tmp_path):
     out, _, _ = quick_build
     res = pb.build(tmp_path / "b", quick=True, from_outputs=out / "outputs", pdf=False,
                    log=lambda m: None)
-    assert res["timings_s"]["total"] < 30
+    assert set(res["timings_s"]) >= {"fill", "html", "total"}  # speed: benchmarks/paper_rebuild.py
     assert (tmp_path / "b" / "paper.md").read_text(encoding="utf-8") == (
         out / "paper.md").read_text(encoding="utf-8")
     assert not (tmp_path / "b" / "outputs" / "fig3_4" / "runs").exists()  # caches not copied

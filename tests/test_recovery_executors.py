@@ -53,11 +53,10 @@ def test_make_executor_names_and_errors():
         make_executor("local", workers=0)
 
 
-def test_bad_scheduler_address_fails_fast():
-    t0 = time.perf_counter()
+def test_bad_scheduler_address_is_refused():
+    # how fast: benchmarks/executors.py (a timed assertion here fails on a busy machine)
     with pytest.raises(UserError, match="--scheduler"):
         make_executor("dask", scheduler="tcp://127.0.0.1:1", timeout=2)
-    assert time.perf_counter() - t0 < 8
     with pytest.raises(UserError, match="--scheduler"):
         make_executor("dask", scheduler="not-an-address", timeout=2)
 

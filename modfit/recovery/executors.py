@@ -210,7 +210,8 @@ class DaskExecutor(Executor):
                 "--executor dask needs the 'distributed' package: pip install 'dask[distributed]'"
             ) from exc
         self.address = address
-        self._cluster = None
+        self._cluster: Any = None
+        self._client: Any = None
         if address is None:
             n = int(n_workers) if n_workers is not None else (os.cpu_count() or 1)
             if n < 1:

@@ -16,6 +16,7 @@ import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -214,7 +215,8 @@ def loglik_at(log, item: WorkItem, spec: FitSpec) -> float:
 def subject_seeds(seed: int, n: int) -> tuple[int, list[np.random.SeedSequence]]:
     """The study's root entropy and its ``n`` child seeds."""
     root = np.random.SeedSequence(seed)
-    return int(root.entropy), root.spawn(n)
+    entropy: Any = root.entropy  # an int, as numpy makes it
+    return int(entropy), root.spawn(n)
 
 
 def streams(child: np.random.SeedSequence) -> tuple[np.random.Generator, int]:
