@@ -78,3 +78,47 @@ def script_main(name: str, argv: list[str] | None = None) -> int:
     for key, value in findings.get("summary", {}).items():
         print(f"  {key}: {value}")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m analyses.figures FIGURE|--all --out OUT``: what ``modfit reproduce`` runs."""
+    import sys
+
+    parser = argparse.ArgumentParser(
+        prog="python -m analyses.figures",
+        description="Reproduce the figures of Rothkopf & Ballard (2013) sec. 6.",
+    )
+    parser.add_argument("figure", nargs="?", default=None,
+                        help="fig3_4, fig5_7, fig9_10 (or fig3 .. fig10)")
+    parser.add_argument("--out", required=True, help="output folder")
+    parser.add_argument("--quick", action="store_true", help="small runs (seconds)")
+    parser.add_argument("--all", action="store_true", help="every figure, one subfolder each")
+    parser.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    try:
+        if args.all and args.figure:
+            raise UserError("give a FIGURE or --all, not both")
+        if not args.all and not args.figure:
+            raise UserError(f"give a FIGURE ({', '.join(STUDIES)}) or --all")
+        names = list(STUDIES) if args.all else [canonical(args.figure)]
+    except UserError as exc:
+        print(f"modfit reproduce: error: {exc}", file=sys.stderr)
+        return 2
+    from pathlib import Path
+
+    out = Path(args.out)
+    for name in names:
+        target = out / name if args.all else out
+        t0 = time.time()
+        findings = get_figure(name)(
+            target, quick=args.quick, seed=args.seed, progress=not args.no_progress
+        )
+        print(f"{name}: wrote {target} in {time.time() - t0:.1f} s", flush=True)
+        for key, value in findings.get("summary", {}).items():
+            print(f"  {key}: {value}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

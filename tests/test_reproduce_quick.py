@@ -153,11 +153,11 @@ def test_unknown_figure_lists_the_names():
     assert set(FIGURES) >= {"fig3", "fig4", "fig5", "fig6", "fig7", "fig9", "fig10"}
 
 
-def test_cli_unknown_figure_exits_2(capsys):
+def test_cli_unknown_figure_exits_2(capfd):
     from modfit.cli.main import main
 
     assert main(["reproduce", "fig99", "--out", "unused"]) == 2
-    assert "fig5_7" in capsys.readouterr().err
+    assert "fig5_7" in capfd.readouterr().err
 
 
 def test_settings_mark_chapter_and_modfit_values():
