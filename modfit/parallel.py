@@ -9,6 +9,9 @@ in a forked worker).
 
 from __future__ import annotations
 
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing.context import BaseContext
+
 
 def worker_init() -> None:
     """Initializer of modfit's worker processes: one BLAS/OpenMP thread each."""
@@ -17,10 +20,8 @@ def worker_init() -> None:
     threadpool_limits(limits=1)
 
 
-def process_pool(n_workers: int, mp_context=None):
+def process_pool(n_workers: int, mp_context: BaseContext | None = None) -> ProcessPoolExecutor:
     """A :class:`concurrent.futures.ProcessPoolExecutor` whose workers run :func:`worker_init`."""
-    from concurrent.futures import ProcessPoolExecutor
-
     return ProcessPoolExecutor(
         max_workers=n_workers, mp_context=mp_context, initializer=worker_init
     )

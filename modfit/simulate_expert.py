@@ -16,7 +16,13 @@ from modfit.agent.spec import ReplayData
 from modfit.trajectory import Trajectory
 
 
-def run_expert(task, model, params: dict, n_episodes: int, seed) -> Trajectory:
+def run_expert(
+    task: Any,
+    model: Any,
+    params: dict,
+    n_episodes: int,
+    seed: np.random.SeedSequence | int | None,
+) -> Trajectory:
     """One subject's walk: ``n_episodes`` episodes of ``task`` under ``params``.
 
     Parameters

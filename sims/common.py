@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from modfit.common import jsonable
 from modfit.formats.atomic import atomic_write
 
 
@@ -76,18 +77,8 @@ def provenance(settings: dict) -> dict[str, str]:
 
 def fingerprint(obj: Any) -> str:
     """A short stable hash of a JSON-able object (a job's arguments)."""
-    text = json.dumps(obj, sort_keys=True, default=_json_default)
+    text = json.dumps(jsonable(obj, other="error"), sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def _json_default(o: Any):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, tuple):
-        return list(o)
-    raise TypeError(f"not JSON-able: {type(o).__name__}")
 
 
 def rep_seeds(seed: int, n_reps: int) -> list[np.random.SeedSequence]:
@@ -217,6 +208,77 @@ def run_conditions(
     return {"settings": s, "conditions": [c for c, _ in conds], "results": results}
 
 
+def study_runner(
+    study: str,
+    simulate: Callable[..., dict[str, np.ndarray]],
+    default_settings: dict,
+    version: int,
+    conditions: Callable[[dict], Sequence[tuple[str, dict]]] | None = None,
+) -> Callable[..., dict]:
+    """The ``run()`` of a study module: resolve its settings, run (or resume) every job.
+
+    Parameters
+    ----------
+    study : str
+        The study's name (job names start with it).
+    simulate : callable
+        The module-level function that runs one repetition.
+    default_settings : dict
+        The module's ``SETTINGS``.
+    version : int
+        The module's ``RESULT_VERSION`` (part of every job's fingerprint).
+    conditions : callable, optional
+        ``conditions(settings) -> [(name, agent settings)]``; without it the
+        study has one condition and ``run()`` returns one result per repetition.
+    """
+
+    def run(
+        settings: dict | None = None,
+        out_dir: str | os.PathLike = ".",
+        quick: bool = False,
+        seed: int = 0,
+        progress: bool = True,
+    ) -> dict:
+        s = resolve(default_settings if settings is None else settings, quick)
+        if conditions is not None:
+            return run_conditions(study, simulate, s, conditions(s), seed=seed,
+                                  out_dir=out_dir, progress=progress, version=version)
+        # a repetition does not depend on how many there are or on the worker count
+        sim_keys = {k: v for k, v in s.items() if k not in ("workers", "n_reps")}
+        jobs = [
+            (f"{study}_rep{r}", {"settings": sim_keys, "seed": seed, "rep": r, "version": version})
+            for r in range(s["n_reps"])
+        ]
+        done = run_jobs(simulate, jobs, out_dir, workers=s["workers"], progress=progress,
+                        desc=study)
+        return {"settings": s, "results": [done[name] for name, _ in jobs]}
+
+    run.__doc__ = f"""Run (or resume) every condition and repetition of the {study} study.
+
+    Parameters
+    ----------
+    settings : dict, optional
+        A ``SETTINGS``-shaped dict (default: the module's) or a flat one.
+    out_dir : path
+        Output folder; repetitions go to ``out_dir/runs/``.
+    quick : bool
+        Apply the quick overrides.
+    seed : int
+        Root seed; repetition ``r`` uses ``SeedSequence(seed).spawn(n)[r]``.
+    progress : bool
+        Show a progress bar.
+
+    Returns
+    -------
+    dict
+        ``settings`` (flat) and ``results``: with conditions, ``conditions``
+        (names) and ``{{condition: {{name: ndarray stacked over repetitions}}}}``;
+        without, one dict of arrays per repetition.
+    """
+    run.__name__ = run.__qualname__ = "run"
+    return run
+
+
 def write_csv(frame, path: str | os.PathLike) -> None:
     """Write a pandas DataFrame as CSV, atomically."""
     with atomic_write(path) as f:
@@ -226,7 +288,7 @@ def write_csv(frame, path: str | os.PathLike) -> None:
 def write_json(obj: Any, path: str | os.PathLike) -> None:
     """Write JSON (numpy scalars and arrays allowed), atomically."""
     with atomic_write(path) as f:
-        json.dump(obj, f, indent=2, sort_keys=False, default=_json_default)
+        json.dump(jsonable(obj, other="error"), f, indent=2, sort_keys=False)
         f.write("\n")
 
 

@@ -22,7 +22,7 @@ import numpy as np
 from modfit.agent.config import AgentConfig
 from modfit.tasks.registry import make_task
 from modfit.tasks.value_iteration import value_iteration
-from sims.common import resolve, run_conditions
+from sims.common import study_runner
 
 #: Version of the per-repetition result format (part of each job's fingerprint,
 #: so runs saved by older code are recomputed, not loaded).
@@ -177,36 +177,6 @@ def simulate(
     }
 
 
-def run(
-    settings: dict | None = None,
-    out_dir=".",
-    quick: bool = False,
-    seed: int = 0,
-    progress: bool = True,
-) -> dict:
-    """Run (or resume) every condition and repetition of the study.
-
-    Parameters
-    ----------
-    settings : dict, optional
-        A ``SETTINGS``-shaped dict (default: this module's) or a flat one.
-    out_dir : path
-        Output folder; repetitions go to ``out_dir/runs/``.
-    quick : bool
-        Apply the quick overrides.
-    seed : int
-        Root seed; repetition ``r`` uses ``SeedSequence(seed).spawn(n)[r]``.
-    progress : bool
-        Show a progress bar.
-
-    Returns
-    -------
-    dict
-        ``settings`` (flat), ``conditions`` (names) and ``results``:
-        ``{condition: {name: ndarray stacked over repetitions}}``.
-    """
-    s = resolve(SETTINGS if settings is None else settings, quick)
-    return run_conditions(
-        "gridworld", simulate, s, conditions(s), seed=seed, out_dir=out_dir, progress=progress,
-        version=RESULT_VERSION,
-    )
+#: Runs (or resumes) the study: ``run(settings=None, out_dir=".", quick=False, seed=0,
+#: progress=True)`` (:func:`sims.common.study_runner`).
+run = study_runner("gridworld", simulate, SETTINGS, RESULT_VERSION, conditions)

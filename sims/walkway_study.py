@@ -25,7 +25,7 @@ import numpy as np
 
 from modfit.agent.config import AgentConfig
 from modfit.tasks.registry import make_task
-from sims.common import resolve, run_jobs
+from sims.common import study_runner
 
 #: Version of the per-repetition result format (part of each job's fingerprint).
 RESULT_VERSION = 1
@@ -216,41 +216,6 @@ def rms_curves(res: dict, min_visits: int) -> np.ndarray:
     return np.sqrt(err.sum(axis=(2, 3)) / np.maximum(w.sum(axis=(1, 2)), 1.0)[None])
 
 
-def run(
-    settings: dict | None = None,
-    out_dir=".",
-    quick: bool = False,
-    seed: int = 0,
-    progress: bool = True,
-) -> dict:
-    """Run (or resume) every repetition of the study.
-
-    Parameters
-    ----------
-    settings : dict, optional
-        A ``SETTINGS``-shaped dict (default: this module's) or a flat one.
-    out_dir : path
-        Output folder; repetitions go to ``out_dir/runs/``.
-    quick : bool
-        Apply the quick overrides.
-    seed : int
-        Root seed; repetition ``r`` uses ``SeedSequence(seed).spawn(n)[r]``.
-    progress : bool
-        Show a progress bar.
-
-    Returns
-    -------
-    dict
-        ``settings`` (flat) and ``results``: one dict per repetition.
-    """
-    s = resolve(SETTINGS if settings is None else settings, quick)
-    # a repetition does not depend on how many there are or on the worker count
-    sim_keys = {k: v for k, v in s.items() if k not in ("workers", "n_reps")}
-    jobs = [
-        (f"walkway_rep{r}", {"settings": sim_keys, "seed": seed, "rep": r,
-                             "version": RESULT_VERSION})
-        for r in range(s["n_reps"])
-    ]
-    done = run_jobs(simulate, jobs, out_dir, workers=s["workers"], progress=progress,
-                    desc="walkway")
-    return {"settings": s, "results": [done[name] for name, _ in jobs]}
+#: Runs (or resumes) the study: ``run(settings=None, out_dir=".", quick=False, seed=0,
+#: progress=True)`` (:func:`sims.common.study_runner`).
+run = study_runner("walkway", simulate, SETTINGS, RESULT_VERSION)

@@ -14,6 +14,7 @@ folder or one above it), and says so when there is none.
 
 from __future__ import annotations
 
+import argparse
 import subprocess
 import sys
 from pathlib import Path
@@ -24,7 +25,7 @@ from modfit.errors import UserError
 CLONE_MARKERS = ("analyses/figures.py", "sims/common.py", "pyproject.toml")
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "reproduce",
         help="reproduce the chapter's figures (simulation studies of sec. 6)",
@@ -51,7 +52,7 @@ def find_clone(start: Path) -> Path | None:
     return None
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     clone = find_clone(Path.cwd())
     if clone is None:
         raise UserError(

@@ -32,6 +32,7 @@ from modfit.errors import ModelSpecError
 from modfit.kernels import agent as kernels
 from modfit.models.parameters import Parameter
 from modfit.models.spec import ModelSpec
+from modfit.trajectory import Trajectory
 
 HP_INDEX = {
     "alpha": HP_ALPHA,
@@ -285,7 +286,7 @@ class AgentModel:
         task_defaults = TASK_AGENT_DEFAULTS.get(task_name, {})
         return {**{k: v for k, v in task_defaults.items() if k not in self.settings}, **params}
 
-    def simulate(self, task, values: dict, n_episodes: int, seed):
+    def simulate(self, task, values: dict, n_episodes: int, seed) -> Trajectory:
         """One learning subject in ``task`` (:func:`modfit.simulate.run_agent`)."""
         from modfit.simulate import run_agent
 

@@ -40,6 +40,7 @@ from modfit.errors import ModelSpecError
 from modfit.kernels import expert as kernels
 from modfit.models.parameters import Parameter
 from modfit.models.spec import ModelSpec
+from modfit.trajectory import Trajectory
 
 DEFAULT_RADII = {"obstacle": 0.1753, "target": 0.2134, "litter": 0.2134}
 DEFAULT_PATH_WIDTH = 0.8
@@ -451,7 +452,7 @@ class ExpertModel:
         )
         return u - (u.max() + np.log(np.exp(u - u.max()).sum()))
 
-    def simulate(self, task, values: dict, n_episodes: int, seed):
+    def simulate(self, task, values: dict, n_episodes: int, seed) -> Trajectory:
         """One expert walker in ``task`` (:func:`modfit.simulate_expert.run_expert`)."""
         from modfit.simulate_expert import run_expert
 

@@ -110,7 +110,7 @@ class SerialExecutor(Executor):
 
     name = "serial"
 
-    def map(self, fn, items):
+    def map(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[tuple[int, Any]]:
         for i, item in enumerate(items):
             yield i, fn(item)
 
@@ -153,7 +153,7 @@ class ProcessExecutor(Executor):
             self._pool = process_pool(self.n_workers, ctx)
         return self._pool
 
-    def map(self, fn, items):
+    def map(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[tuple[int, Any]]:
         from concurrent.futures import as_completed
 
         pool = self._get_pool()
@@ -251,7 +251,7 @@ class DaskExecutor(Executor):
             info = self._client.scheduler_info()
             self.n_workers = max(1, len(info.get("workers", {})))
 
-    def map(self, fn, items):
+    def map(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[tuple[int, Any]]:
         from distributed import as_completed
 
         items = list(items)

@@ -74,7 +74,9 @@ def fits_table(records: Sequence[dict], models: Sequence[str]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def winners_table(fits: pd.DataFrame, models: Sequence[str], records: Sequence[dict]):
+def winners_table(
+    fits: pd.DataFrame, models: Sequence[str], records: Sequence[dict]
+) -> pd.DataFrame:
     """``winners.csv``: per dataset the winning model by BIC and by LME, with margins.
 
     ``delta_bic`` is the runner-up's BIC minus the winner's (> 0); ``delta_lme``
@@ -109,7 +111,9 @@ def winners_table(fits: pd.DataFrame, models: Sequence[str], records: Sequence[d
     return pd.DataFrame(rows)
 
 
-def matrices(winners: pd.DataFrame, models: Sequence[str], evidence: str):
+def matrices(
+    winners: pd.DataFrame, models: Sequence[str], evidence: str
+) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     """Confusion ``p(fitted | simulated)`` and inversion ``p(simulated | fitted)`` by ``evidence``.
 
     Returns
