@@ -42,6 +42,7 @@ from modfit.models.expert import ExpertData
 from modfit.models.parameters import Parameter
 from modfit.models.registry import get_model
 from modfit.models.spec import ModelSpec
+from modfit.tasks.walkway_geometry import wrap_deg
 
 MOVING_MIN_M = 0.05
 """Steps with a displacement at least this long (m) count as moving."""
@@ -188,11 +189,6 @@ def predict(variant: Variant, params: dict, data: ExpertData) -> np.ndarray:
     if variant.model is None:
         return np.full((data.n_obs, len(data.turns)), 1.0 / len(data.turns))
     return get_model(variant.model).step_probabilities(params, data)
-
-
-def wrap_deg(x):
-    """Angles wrapped to ``[-180, 180)`` degrees."""
-    return (np.asarray(x, dtype=float) + 180.0) % 360.0 - 180.0
 
 
 def step_scores(P: np.ndarray, data: ExpertData) -> pd.DataFrame:

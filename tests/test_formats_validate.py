@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from benchmarks.validate import big_log  # the benchmark's large log (pytest pythonpath ".")
 from modfit.agent.spec import ModuleSpec
 from modfit.errors import LogFormatError
 from modfit.formats import BehaviourLog, LogMeta
@@ -212,29 +213,9 @@ def test_in_memory_errors_name_rows():
     assert "<memory>, row 1, field 'state_food'" in str(info.value)
 
 
-def big_log(n_steps: int = 100_000, ep_len: int = 20) -> pd.DataFrame:
-    rng = np.random.default_rng(1)
-    n_ep = n_steps // ep_len
-    both = np.repeat(rng.random(n_ep) < 0.5, ep_len)
-    return pd.DataFrame(
-        {
-            "subject": np.repeat([f"s{i}" for i in range(10)], n_steps // 10),
-            "episode": np.repeat(np.arange(n_ep), ep_len),
-            "step": np.tile(np.arange(ep_len), n_ep),
-            "active": np.where(both, "food|pred", "food"),
-            "action": rng.integers(0, 3, n_steps),
-            "state_food": rng.integers(0, 5, n_steps),
-            "state_pred": np.where(both, rng.integers(0, 5, n_steps), np.nan),
-            "reward": rng.standard_normal(n_steps),
-            "reward_food": rng.standard_normal(n_steps),
-            "info_logp": rng.standard_normal(n_steps),
-        }
-    )
-
-
 def test_a_large_log_validates_and_replays():
     # its speed: benchmarks/validate.py (a timed assertion here fails on a busy machine)
-    df = big_log()
+    df = big_log(100_000)
     log = BehaviourLog(df, SHARED)
     assert sum(log.replay_data(s).n_steps for s in log.subjects) == len(df)
     r = log.replay_data("s3")
