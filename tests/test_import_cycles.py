@@ -108,3 +108,23 @@ def test_no_import_cycles():
 def test_known_cycles_are_gone():
     found = cycles(import_graph())
     assert not [c for c in found if c in KNOWN]
+
+
+LOWER_LAYERS = ("modfit.agent", "modfit.formats", "modfit.kernels", "modfit.models",
+                "modfit.fitting", "modfit.tasks", "modfit.common", "modfit.protocol",
+                "modfit.trajectory")
+
+
+def test_lower_layers_do_not_import_the_package_root():
+    # the root imports fit, formats and simulation: a lower layer importing it is a cycle
+    # waiting to happen, and its version comes from modfit.common.modfit_version()
+    graph = import_graph()
+    offenders = sorted(m for m, deps in graph.items()
+                       if m.startswith(LOWER_LAYERS) and "modfit" in deps)
+    assert not offenders, offenders
+
+
+def test_the_bottom_modules_import_nothing_of_modfit():
+    graph = import_graph()
+    for name in ("modfit.common", "modfit.protocol"):
+        assert graph[name] == set(), (name, graph[name])

@@ -317,11 +317,9 @@ class ExpertModel:
                 return kernels.expert_step_logp(
                     w, lg, sign, kappa, data.D, data.active, costurn, data.actions, logp
                 )
-            key = id(data)
-            if key not in sets_cache:
-                sets_cache.clear()
-                sets_cache[key] = self.candidate_sets(data.modules)
-            sets = sets_cache[key]
+            if data.modules not in sets_cache:  # the sets depend on the modules only
+                sets_cache[data.modules] = self.candidate_sets(data.modules)
+            sets = sets_cache[data.modules]
             L = kernels.latent_episode_loglik(
                 w,
                 lg,
