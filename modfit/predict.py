@@ -10,6 +10,7 @@ import pandas as pd
 from modfit.agent.spec import index_within_runs
 from modfit.errors import ModelSpecError, UserError
 from modfit.fit import prepare_datasets
+from modfit.formats.log import BehaviourLog
 from modfit.models.registry import get_model
 
 #: Columns every fits table has (``FitResult.subjects_``, FITS.csv).
@@ -70,8 +71,8 @@ def check_fits(
 
 
 def predict(
-    log, fits: pd.DataFrame, model: str | None = None, *, source: str = "the fits",
-    task: str | None = None,
+    log: BehaviourLog, fits: pd.DataFrame, model: str | None = None, *,
+    source: str = "the fits", task: str | None = None,
 ) -> pd.DataFrame:
     """Log-probability of each observed step under each subject's fitted parameters.
 
@@ -91,8 +92,8 @@ def predict(
     Returns
     -------
     DataFrame
-        ``subject, condition, episode, step, logp`` and, for models that give
-        them, the probability of every action (``p_<action>``).
+        ``subject, condition, episode, step, logp`` and ``p``, the
+        probability of the observed action(s).
 
     Raises
     ------
@@ -153,9 +154,6 @@ def predict(
         frame = pd.DataFrame(
             {"subject": subject, "condition": cond, "episode": episode, "step": step, "logp": logp}
         )
-        extra = getattr(m, "step_table", None)
-        if extra is not None:
-            frame = pd.concat([frame, extra(params, data)], axis=1)
         out.append(frame)
     if not out:
         raise UserError(

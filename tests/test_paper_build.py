@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from paper import build as pb
+from paper import build as pb  # paper/ is run from a clone (pytest's pythonpath = ["."])
 from paper.fill import FillError, fill
 from paper.values import Values
 
@@ -71,6 +71,7 @@ def test_from_outputs_rebuilds_fast(quick_build, tmp_path):
     res = pb.build(tmp_path / "b", quick=True, from_outputs=out / "outputs", pdf=False,
                    log=lambda m: None)
     assert res["status"] == {} and "copy" in res["timings_s"]  # no analysis ran
+    assert set(res["timings_s"]) >= {"fill", "html", "total"}  # speed: benchmarks/paper_rebuild.py
     assert (tmp_path / "b" / "paper.md").read_text(encoding="utf-8") == (
         out / "paper.md").read_text(encoding="utf-8")
     assert not (tmp_path / "b" / "outputs" / "fig3_4" / "runs").exists()  # caches not copied

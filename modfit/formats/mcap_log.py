@@ -29,10 +29,10 @@ from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, Metad
 from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
+from modfit.common import modfit_version
 from modfit.errors import LogFormatError
 from modfit.formats.atomic import atomic_write
 from modfit.formats.log import BehaviourLog, LogMeta
-from modfit.formats.meta import installed_version
 from modfit.formats.validate import STR_DTYPE, canonical_columns, is_info
 
 PROFILE = "modfit"
@@ -148,7 +148,7 @@ def write_mcap_log(log: BehaviourLog, path: str | os.PathLike, *, episodes: bool
             f, chunk_size=CHUNK_SIZE, compression=compression, enable_data_crcs=True
         )
         try:
-            writer.start(profile=PROFILE, library=f"modfit {installed_version()}")
+            writer.start(profile=PROFILE, library=f"modfit {modfit_version()}")
             writer.add_metadata(METADATA_NAME, meta_record)
             step_schema = writer.register_schema(
                 STEP_SCHEMA, "jsonschema", json.dumps(_step_schema(log)).encode()

@@ -8,26 +8,16 @@ and the module specification.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import json
 from dataclasses import dataclass, field
-from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from modfit.agent.spec import ModuleSpec
+from modfit.common import did_you_mean, jsonable, modfit_version
 from modfit.errors import LogFormatError
-
-
-def installed_version() -> str:
-    """The installed modfit version (from the package metadata)."""
-    try:
-        return version("modfit")
-    except PackageNotFoundError:  # pragma: no cover - run from a checkout that is not installed
-        return "0+unknown"
-
 
 SCHEMA_VERSION = 1
 
@@ -39,19 +29,7 @@ except TypeError:  # pragma: no cover - older pandas
 
 def _jsonable(value: Any) -> Any:
     """``value`` as plain JSON data (numpy scalars and arrays become lists and numbers)."""
-
-    def default(obj: Any) -> Any:
-        if isinstance(obj, np.generic):
-            return obj.item()
-        if isinstance(obj, np.ndarray):
-            return obj.tolist()
-        if isinstance(obj, (set, frozenset)):
-            return sorted(obj)
-        if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-            return dataclasses.asdict(obj)
-        raise TypeError(f"{type(obj).__name__} is not JSON data")
-
-    return json.loads(json.dumps(value, default=default))
+    return jsonable(value, other="error")
 
 
 @dataclass(frozen=True)
@@ -101,7 +79,7 @@ class LogMeta:
     subjects: dict = field(default_factory=dict)
     notes: tuple[str, ...] = ()
     schema_version: int = SCHEMA_VERSION
-    modfit_version: str = field(default_factory=installed_version)
+    modfit_version: str = field(default_factory=modfit_version)
 
     def __post_init__(self) -> None:
         mods = []
@@ -174,9 +152,7 @@ class LogMeta:
         known = [f.name for f in dataclasses.fields(cls)]
         for key in data:
             if key not in known:
-                near = difflib.get_close_matches(key, known, n=1)
-                hint = f" (did you mean {near[0]!r}?)" if near else ""
-                raise fail(f"unknown log metadata field {key!r}{hint}", key)
+                raise fail(f"unknown log metadata field {key!r}{did_you_mean(key, known)}", key)
         for key in ("task", "modules", "shared_actions"):
             if key not in data:
                 raise fail(f"log metadata has no {key!r}", key)

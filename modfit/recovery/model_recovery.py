@@ -34,18 +34,18 @@ import pandas as pd
 from modfit.errors import UserError
 from modfit.recovery.distributions import draw_parameters, parameter_space
 from modfit.recovery.executors import Executor
-from modfit.recovery.parameter_recovery import (
+from modfit.recovery.store import StudyStore, jsonable
+from modfit.recovery.study import (
     FitSpec,
     WorkItem,
-    _write_csv,
     check_simulable,
     length_settings,
     run_study,
     streams,
     subject_ids,
     subject_seeds,
+    write_csv,
 )
-from modfit.recovery.store import StudyStore, jsonable
 
 __all__ = ["model_recovery", "ModelRecovery", "fits_table", "winners_table", "matrices"]
 
@@ -74,7 +74,9 @@ def fits_table(records: Sequence[dict], models: Sequence[str]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def winners_table(fits: pd.DataFrame, models: Sequence[str], records: Sequence[dict]):
+def winners_table(
+    fits: pd.DataFrame, models: Sequence[str], records: Sequence[dict]
+) -> pd.DataFrame:
     """``winners.csv``: per dataset the winning model by BIC and by LME, with margins.
 
     ``delta_bic`` is the runner-up's BIC minus the winner's (> 0); ``delta_lme``
@@ -109,7 +111,9 @@ def winners_table(fits: pd.DataFrame, models: Sequence[str], records: Sequence[d
     return pd.DataFrame(rows)
 
 
-def matrices(winners: pd.DataFrame, models: Sequence[str], evidence: str):
+def matrices(
+    winners: pd.DataFrame, models: Sequence[str], evidence: str
+) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     """Confusion ``p(fitted | simulated)`` and inversion ``p(simulated | fitted)`` by ``evidence``.
 
     Returns
@@ -302,12 +306,12 @@ def model_recovery(
 def write_outputs(result: ModelRecovery, store: StudyStore, plots: bool = True) -> None:
     """Write the tables, heatmaps and ``study.json`` of a model-recovery study."""
     d = store.dir
-    _write_csv(result.fits_, d / "fits.csv")
-    _write_csv(result.winners_, d / "winners.csv")
+    write_csv(result.fits_, d / "fits.csv")
+    write_csv(result.winners_, d / "winners.csv")
     outputs = ["fits.csv", "winners.csv"]
     for ev in ("bic", "lme"):
         for kind in ("confusion", "inversion", "counts"):
-            _write_csv(getattr(result, f"{kind}_{ev}_"), d / f"{kind}_{ev}.csv", index=True)
+            write_csv(getattr(result, f"{kind}_{ev}_"), d / f"{kind}_{ev}.csv", index=True)
             outputs.append(f"{kind}_{ev}.csv")
         if plots:
             from modfit.recovery.plots import matrix_heatmaps
