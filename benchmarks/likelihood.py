@@ -123,7 +123,7 @@ def expert_case(path):
 
 
 def kernel_table(bandit_log, t_min: float) -> None:
-    from modfit.simulate import simulate_log
+    from modfit.simulation import simulate_log
 
     cases = {"bandit (200 trials, 20 blocks)": learner_case("bandit", bandit_log)}
     for model in ("bimanual-decomposed", "bimanual-joint", "bimanual-credit"):

@@ -11,7 +11,8 @@ The main entry points::
 name stays importable as ``from modfit.fit import ...``).
 
 The entry points are imported on first use, so ``import modfit`` (and the
-``modfit`` command's ``--help``) does not load numba, scipy or pandas.
+``modfit`` command's ``--help``) does not load numba, scipy or pandas;
+``__version__`` (from the package metadata) is read on first use too.
 """
 
 from __future__ import annotations
@@ -21,13 +22,11 @@ import sys
 import types
 from typing import Any
 
-__version__ = "0.1.0"
-
 _ENTRY_POINTS = {
     "fit": "modfit.fit",
     "read_log": "modfit.formats",
     "write_log": "modfit.formats",
-    "simulate_log": "modfit.simulate",
+    "simulate_log": "modfit.simulation",
 }
 
 __all__ = ["__version__", "fit", "read_log", "simulate_log", "write_log"]
@@ -46,6 +45,12 @@ class _Package(types.ModuleType):
         super().__setattr__(name, value)
 
     def __getattr__(self, name: str) -> Any:
+        if name == "__version__":
+            from modfit.common import modfit_version
+
+            value = modfit_version()
+            super().__setattr__(name, value)
+            return value
         if name not in _ENTRY_POINTS:
             raise AttributeError(f"module 'modfit' has no attribute {name!r}")
         value = getattr(importlib.import_module(_ENTRY_POINTS[name]), name)
@@ -53,7 +58,7 @@ class _Package(types.ModuleType):
         return value
 
     def __dir__(self) -> list[str]:
-        return sorted(set(super().__dir__()) | set(_ENTRY_POINTS))
+        return sorted(set(super().__dir__()) | set(_ENTRY_POINTS) | {"__version__"})
 
 
 sys.modules[__name__].__class__ = _Package
