@@ -200,10 +200,12 @@ class Problem:
         x, dx_dz = self.transform.natural_and_dx_dz(z)
         self.n_fev += 1
         self.n_gev += 1
+        ll, g_x = self.view.loglik_grad(x, self.data)
+        if not math.isfinite(ll):
+            return -math.inf, np.zeros(k)
+        if self.prior is None and np.isfinite(g_x).all():  # the common case, kept lean
+            return ll, g_x * dx_dz
         with np.errstate(all="ignore"):
-            ll, g_x = self.view.loglik_grad(x, self.data)
-            if not math.isfinite(ll):
-                return -math.inf, np.zeros(k)
             grad = g_x * dx_dz
             value = ll
             if self.prior is not None:
