@@ -31,6 +31,8 @@ _ENTRY_POINTS = {
 
 __all__ = ["__version__", "fit", "read_log", "simulate_log", "write_log"]
 
+__version__: str  # read from the package metadata on first use (below)
+
 
 class _Package(types.ModuleType):
     """``modfit`` itself: keeps ``modfit.fit`` the function once the submodule loads.

@@ -95,11 +95,9 @@ def finish_fit(
     """Laplace approximation and the SubjectFit at the best run."""
     view = problem.view
     spec = view.spec
-    counts = {
-        "fev_per_start": tuple(r.n_fev for r in runs),
-        "gev_per_start": tuple(r.n_gev for r in runs),
-        "gradient": "exact" if problem.exact_gradient else "finite differences",
-    }
+    fev = tuple(r.n_fev for r in runs)
+    gev = tuple(r.n_gev for r in runs)
+    gradient = "exact" if problem.exact_gradient else "finite differences"
     try:
         n_obs = int(spec.n_obs(problem.data))
     except Exception:  # the data itself may be what failed
@@ -109,7 +107,8 @@ def finish_fit(
         return SubjectFit.failed(
             subject, spec.name, method, spec.names, view.free,
             f"every start failed ({len(runs)}): {'; '.join(msgs)}",
-            n_obs=n_obs, n_starts=len(runs), condition=condition, **counts,
+            n_obs=n_obs, n_starts=len(runs), condition=condition,
+            fev_per_start=fev, gev_per_start=gev, gradient=gradient,
         )
     z = best.z
     assert z is not None
@@ -135,5 +134,5 @@ def finish_fit(
         optima_range=(float(min(finite)), float(max(finite))),
         hessian=H, hessian_pd=lap.pd, error=None, condition=condition,
         message=best.message, free=view.free, bound_params=bound, z=z, cov_z=lap.cov_z,
-        **counts,
+        fev_per_start=fev, gev_per_start=gev, gradient=gradient,
     )

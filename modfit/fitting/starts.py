@@ -39,7 +39,7 @@ def resolve_priors(
             raise ModelSpecError(f"prior given for {name!r}, which is not a free parameter")
     out: list[Prior | None] = []
     for p in view.parameters:
-        pr = as_prior(priors[p.name]) if p.name in priors else p.prior
+        pr = as_prior(priors[p.name] if p.name in priors else p.prior)
         if pr is None and method == "map":
             if math.isfinite(p.lower) and math.isfinite(p.upper):
                 pr = Uniform(p.lower, p.upper)
@@ -82,7 +82,7 @@ def start_points(
                 f"got {X.shape[1]}"
             )
         return transform.to_unbounded(X, eps=1e-6)
-    n = int(starts)
+    n = int(np.asarray(starts))
     if n < 1:
         raise ModelSpecError(f"starts must be >= 1, got {n}")
     z0 = transform.to_unbounded(view.defaults, eps=1e-6)
@@ -90,11 +90,12 @@ def start_points(
     Z[0] = z0
     if n == 1:
         return Z
-    use_priors = priors is not None and all(p is not None for p in priors)
+    drawn = [p for p in (priors or []) if p is not None]
+    use_priors = priors is not None and len(drawn) == len(priors)
     for i, p in enumerate(view.parameters):
         kind = transform.kind[i]
         if use_priors:
-            x = np.asarray(priors[i].sample(rng, n - 1), dtype=float)  # type: ignore[index]
+            x = np.asarray(drawn[i].sample(rng, n - 1), dtype=float)
             x = np.clip(x, p.lower, p.upper)
             Z[1:, i] = transform.to_unbounded(_column(view, x, i), eps=1e-6)[:, i]
         elif kind == 0:
