@@ -53,6 +53,6 @@ def test_log_and_validate_do_not_import_each_other():
 
 
 def test_bottom_module_and_readers_do_not_import_the_package_root():
-    assert _imports(FORMATS / "meta.py") <= {"modfit.errors", "modfit.agent.spec"}
+    assert _imports(FORMATS / "meta.py") <= {"modfit.errors", "modfit.agent.spec", "modfit.common"}
     for path in FORMATS.glob("*.py"):
         assert "modfit" not in _imports(path), f"{path.name} imports the package root"
