@@ -147,16 +147,16 @@ def _short(text: str, n: int = 40) -> str:
 
 def _read_lines(path: Path) -> list[tuple[int, str]]:
     """The non-blank lines of a .data file with their numbers; a cut last line is refused."""
-    text = read_text(str(path))
-    lines = text.splitlines(keepends=True)
-    if lines and lines[-1].strip() and not lines[-1].endswith(("\n", "\r")):
+    lines = read_text(str(path)).split("\n")
+    last = lines.pop()  # what follows the last line break: empty unless the file was cut
+    if last.strip():
         raise LogFormatError(
             path,
             "the last line does not end with a line break: the file looks cut off mid-line "
             "(every line of a recording ends with one)",
-            row=len(lines),
+            row=len(lines) + 1,
         )
-    return [(k, raw.rstrip("\r\n")) for k, raw in enumerate(lines, start=1) if raw.strip()]
+    return [(k, raw.rstrip("\r")) for k, raw in enumerate(lines, start=1) if raw.strip()]
 
 
 def _read_trial(path: Path) -> dict:
