@@ -157,6 +157,7 @@ def test_predict_with_matching_fits_works(tmp_path, logs):
         (["--param", "alpha=0.2,tau=x"], ["--param tau=x", "number"]),
         (["--task-setting", "n_arms=two"], ["--task-setting n_arms=two"]),
         (["--param", "alpha"], ["--param 'alpha'", "NAME=VALUE"]),
+        (["--param", "alpha=-1"], ["--param alpha=-1", "[0.0, 1.0]"]),
     ],
 )
 def test_simulate_names_the_option_and_parameter(tmp_path, capsys, option, words):

@@ -77,6 +77,8 @@ def explain_value_error(exc: Exception, given: dict[str, dict]) -> str:
     number = "; expected a number" if "float" in text or "int()" in text else ""
     for option, values in given.items():
         for name, value in values.items():
+            if text.startswith(f"{name}="):
+                return f"{option} {text}"
             if isinstance(value, str) and (repr(value) in text or f'"{value}"' in text):
                 return f"{option} {name}={value}: cannot use {value!r} ({text}){number}"
     if isinstance(exc, UserError):
