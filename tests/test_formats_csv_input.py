@@ -215,3 +215,36 @@ def test_bandit_csv_by_name_through_read_log(tmp_path):
     path.write_text("subject,choice,reward\na,0,1\na,1,0\n")
     log = read_log(path, format="bandit-csv")
     assert log.meta.task == "bandit" and len(log) == 2
+
+
+# ------------------------------------------------------------------ metadata of the wrong type
+@pytest.mark.parametrize(
+    "change,field",
+    [
+        ({"modules": [{"name": "left", "n_states": 1.5, "n_actions": 2},
+                      {"name": "right", "n_states": 1, "n_actions": 2}]}, "modules"),
+        ({"modules": [{"name": "left", "n_states": True, "n_actions": 2},
+                      {"name": "right", "n_states": 1, "n_actions": 2}]}, "modules"),
+        ({"modules": [{"name": 3, "n_states": 1, "n_actions": 2},
+                      {"name": "right", "n_states": 1, "n_actions": 2}]}, "modules"),
+        ({"task": 3}, "task"),
+        ({"task": ""}, "task"),
+        ({"notes": "one note"}, "notes"),
+        ({"notes": [1]}, "notes"),
+        ({"schema_version": 0}, "schema_version"),
+        ({"schema_version": True}, "schema_version"),
+        ({"schema_version": 99}, "schema_version"),
+        ({"source": 5}, "source"),
+    ],
+)
+def test_metadata_of_the_wrong_type_is_refused(tmp_path, canonical, change, field):
+    import json
+
+    lines = _lines(canonical)
+    meta = json.loads(lines[1][2:])
+    meta.update(change)
+    lines[1] = b"# " + json.dumps(meta).encode()
+    path = tmp_path / "meta.csv"
+    path.write_bytes(b"\n".join(lines))
+    err = refused(path)
+    assert err.row == 2 and err.field == field, str(err)

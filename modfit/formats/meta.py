@@ -54,6 +54,11 @@ def _jsonable(value: Any) -> Any:
     return json.loads(json.dumps(value, default=default))
 
 
+def _is_int(value: Any) -> bool:
+    """A JSON whole number (not a boolean, not 2.0)."""
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
 @dataclass(frozen=True)
 class LogMeta:
     """What a behaviour log holds and where it came from.
@@ -181,10 +186,11 @@ class LogMeta:
             if key not in data:
                 raise fail(f"log metadata has no {key!r}", key)
         version = data.get("schema_version", SCHEMA_VERSION)
-        if not isinstance(version, int) or version > SCHEMA_VERSION:
+        if not _is_int(version) or not 1 <= version <= SCHEMA_VERSION:
+            newer = _is_int(version) and version > SCHEMA_VERSION
             raise fail(
-                f"schema_version {version!r}: this modfit reads schema versions up to "
-                f"{SCHEMA_VERSION}; upgrade modfit",
+                f"schema_version {version!r}: this modfit reads schema versions 1 to "
+                f"{SCHEMA_VERSION}" + ("; upgrade modfit" if newer else ""),
                 "schema_version",
             )
         mods = data["modules"]
@@ -196,10 +202,28 @@ class LogMeta:
                 f"{json.dumps(mods)[:80]}",
                 "modules",
             )
+        for m in mods:
+            if not isinstance(m["name"], str):
+                raise fail(f"expected a module name as text, found {m['name']!r}", "modules")
+            for key in ("n_states", "n_actions"):
+                if not _is_int(m[key]):
+                    raise fail(
+                        f"module {m['name']!r}: expected {key} as a whole number, found "
+                        f"{m[key]!r}",
+                        "modules",
+                    )
         if not isinstance(data["shared_actions"], bool):
             raise fail(
                 f"expected true or false, found {data['shared_actions']!r}", "shared_actions"
             )
+        if not isinstance(data["task"], str) or not data["task"].strip():
+            raise fail(f"expected the task's name as text, found {data['task']!r}", "task")
+        for key in ("source", "modfit_version"):
+            if key in data and not isinstance(data[key], str):
+                raise fail(f"expected text, found {data[key]!r}", key)
+        notes = data.get("notes", [])
+        if not isinstance(notes, list) or not all(isinstance(n, str) for n in notes):
+            raise fail(f"expected a list of text, found {json.dumps(notes)[:80]}", "notes")
         kwargs = dict(data)
         kwargs["notes"] = tuple(data.get("notes", ()))
         try:
