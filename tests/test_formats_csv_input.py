@@ -248,3 +248,16 @@ def test_metadata_of_the_wrong_type_is_refused(tmp_path, canonical, change, fiel
     path.write_bytes(b"\n".join(lines))
     err = refused(path)
     assert err.row == 2 and err.field == field, str(err)
+
+
+@pytest.mark.parametrize("value", ["1e30", "-1e30", "99999999999999999999"])
+def test_huge_integers_are_refused_not_wrapped(tmp_path, canonical, value):
+    lines = _lines(canonical)
+    header = lines[2].decode().split(",")
+    cells = lines[5].decode().split(",")
+    cells[header.index("step")] = value
+    lines[5] = ",".join(cells).encode()
+    path = tmp_path / "huge.csv"
+    path.write_bytes(b"\n".join(lines))
+    err = refused(path)
+    assert err.row == 6 and err.field == "step" and value in str(err), str(err)

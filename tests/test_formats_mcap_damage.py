@@ -93,3 +93,42 @@ def test_the_intact_file_reads(tmp_path, mcap):
     path = tmp_path / "ok.mcap"
     path.write_bytes(data)
     assert read_mcap_log(path).equals(modfit.simulate_log("bandit", "bandit", n_subjects=3, seed=2))
+
+
+@pytest.mark.parametrize(
+    "column,value,expected",
+    [
+        ("reward", "1.0", "a number"),
+        ("reward", True, "a number"),
+        ("action", 1.0, "an integer"),
+        ("episode", True, "an integer"),
+        ("subject", 7, "a string"),
+        ("info_p0", [1, 2], "a number, a boolean or a string"),
+    ],
+)
+def test_step_fields_of_the_wrong_json_type_are_refused(tmp_path, column, value, expected):
+    from modfit.formats import BehaviourLog
+    from modfit.formats.mcap_log import write_mcap_log
+
+    log = modfit.simulate_log("bandit", "bandit", n_subjects=1, n_episodes=1, seed=1)
+    steps = log.steps.astype(object).copy()
+    steps.iat[3, steps.columns.get_loc(column)] = value
+    path = tmp_path / "types.mcap"
+    write_mcap_log(BehaviourLog(steps, log.meta, validate=False), path, episodes=False)
+    with pytest.raises(LogFormatError) as info:
+        read_mcap_log(path)
+    assert info.value.row == 3 and info.value.field == column
+    assert f"expected {expected}" in str(info.value)
+
+
+def test_boolean_info_fields_round_trip(tmp_path):
+    from modfit.formats import BehaviourLog
+
+    log = modfit.simulate_log("bandit", "bandit", n_subjects=1, n_episodes=1, seed=1)
+    steps = log.steps.copy()
+    steps["info_flag"] = steps["step"] % 2 == 0
+    flagged = BehaviourLog(steps, log.meta)
+    write_log(flagged, tmp_path / "b.mcap")
+    assert read_mcap_log(tmp_path / "b.mcap").steps["info_flag"].tolist() == (
+        steps["info_flag"].tolist()
+    )

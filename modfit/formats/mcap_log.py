@@ -383,7 +383,31 @@ def read_mcap_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> 
         )
     if not rows:
         raise LogFormatError(path, "no /steps messages; expected at least one step")
+    _check_json_types(rows, meta, path)
     return BehaviourLog(_frame(rows, columns, meta), meta, path=path, _unit=STEP_UNIT)
+
+
+_JSON_KINDS = {"str": (str,), "int": (int,), "float": (int, float)}
+_JSON_NAMES = {"str": "a string", "int": "an integer", "float": "a number"}
+
+
+def _check_json_types(rows: list[dict], meta: LogMeta, path: str) -> None:
+    """Each step field has the JSON type of the ``modfit.Step`` schema (no ``"1.0"`` rewards)."""
+    kinds = {c.name: c.kind for c in canonical_columns(meta)}
+    for i, row in enumerate(rows):
+        for key, value in row.items():
+            if key in kinds:
+                kind = kinds[key]
+                ok = isinstance(value, _JSON_KINDS[kind]) and not isinstance(value, bool)
+                expected = _JSON_NAMES[kind]
+            else:  # info_ fields (and unknown ones, refused later by name)
+                ok = isinstance(value, (str, int, float))  # booleans too (int)
+                expected = "a number, a boolean or a string"
+            if not ok:
+                raise LogFormatError(
+                    path, f"expected {expected}, found {json.dumps(value)[:60]}",
+                    row=i, field=key, unit=STEP_UNIT,
+                )
 
 
 def _check_summary(f, footer: Footer, footer_offset: int, size: int) -> None:

@@ -120,6 +120,11 @@ def _to_int(s: pd.Series, col: Column, ck: _Checker) -> pd.Series:
         bad = ck.first(frac)
         if bad is not None:
             ck.fail(f"expected an integer, found {s.iloc[bad]!r}", bad, name)
+        with np.errstate(invalid="ignore"):
+            huge = ~miss & (np.abs(vals) >= 2.0**62)
+        bad = ck.first(huge)
+        if bad is not None:
+            ck.fail(_range_msg(col, s.iloc[bad]), bad, name)
     if col.nonempty:
         bad = ck.first(miss)
         if bad is not None:
