@@ -45,7 +45,9 @@ def parse_columns(text: str | dict | None) -> dict[str, str]:
     return mapping
 
 
-def read_bandit_csv(path: str | os.PathLike, *, columns=None) -> BehaviourLog:
+def read_bandit_csv(
+    path: str | os.PathLike, *, columns: dict[str, str] | str | None = None
+) -> BehaviourLog:
     """Read a plain bandit CSV as a one-module canonical log.
 
     Parameters

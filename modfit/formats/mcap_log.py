@@ -363,19 +363,19 @@ def read_mcap_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> 
         total = f"{n_steps}" if isinstance(n_steps, int) else "an unknown number"
         last = f"after message {len(rows) - 1}" if rows else "before the first message"
         detail = f"; the last chunk read is cut ({damage.what})" if damage else ""
-        msg = (
+        cut = (
             f"truncated {last} of {total} /steps messages; expected an MCAP footer (the file "
             f"ends early, at byte {size}){detail}"
         )
         if not rows:
-            raise LogFormatError(path, msg + "; no complete step to keep")
+            raise LogFormatError(path, cut + "; no complete step to keep")
         if not allow_truncated:
             raise LogFormatError(
-                path, msg + f"; to keep the {len(rows)} complete steps: modfit convert "
+                path, cut + f"; to keep the {len(rows)} complete steps: modfit convert "
                 "--allow-truncated (or read_mcap_log(..., allow_truncated=True))"
             )
         meta = dataclasses.replace(
-            meta, notes=(*meta.notes, f"read from a damaged file: {msg}; {len(rows)} steps kept")
+            meta, notes=(*meta.notes, f"read from a damaged file: {cut}; {len(rows)} steps kept")
         )
     elif isinstance(n_steps, int) and n_steps != len(rows):
         raise LogFormatError(

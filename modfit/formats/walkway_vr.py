@@ -164,7 +164,7 @@ def _read_trial(path: Path) -> dict:
 
     Errors name the line and field.
     """
-    samples = []
+    samples: list[tuple] = []
     for line_no, raw in _read_lines(path):
         fields = raw.split("#")
         if len(fields) != len(_FIELDS):
@@ -396,7 +396,7 @@ def walkway_vr_frame(
             raise LogFormatError(root, f"subjects {missing} not found; found {sorted(have)}")
         parsed = [p for p in parsed if p[0] in wanted]
     parsed.sort(key=lambda p: (int(p[0]), p[1]))
-    seen = {}
+    seen: dict[tuple[str, int], Path] = {}
     for subj, trial, _, f in parsed:
         if (subj, trial) in seen:
             raise LogFormatError(f, f"trial {trial} of subject {subj} also in {seen[subj, trial]}")
@@ -415,8 +415,8 @@ def walkway_vr_frame(
         facts["trials"].append(trial)
         facts["conditions"].append(CONDITIONS[task][0])
     steps = pd.concat(parts, ignore_index=True)
-    for m in MODULES:
-        steps[f"state_{m}"] = steps[f"state_{m}"].astype("Int64")
+    for name in MODULES:
+        steps[f"state_{name}"] = steps[f"state_{name}"].astype("Int64")
     sl = steps["info_step_len"].to_numpy()
     settings = {
         "rewards_observed": False,
