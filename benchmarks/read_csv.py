@@ -1,0 +1,65 @@
+"""Cost of reading CSV logs with every row checked and the file's own line numbers, in one run.
+
+modfit parses CSV tables with the standard ``csv`` module
+(:mod:`modfit.formats.csv_table`) instead of pandas' C parser, so that ragged
+rows, short rows and duplicated names are refused at the file line an editor
+shows. This prints the time of both parsers on the same table and their ratio,
+then the whole ``read_csv_log`` (parse + schema checks) per 1e5 steps. Run:
+``python benchmarks/read_csv.py`` (``--quick`` for a smaller log).
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import tempfile
+import time
+from pathlib import Path
+
+import pandas as pd
+
+from modfit.formats import write_log
+from modfit.formats.csv_log import read_csv_log
+from modfit.formats.csv_table import parse_table
+from modfit.simulate import simulate_log
+
+
+def best_of(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="a smaller log, fewer repeats")
+    args = parser.parse_args()
+    subjects, repeats = (20, 2) if args.quick else (170, 3)
+    log = simulate_log("bimanual", "bimanual-credit", n_subjects=subjects, seed=0,
+                       progress=False)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "log.csv"
+        write_log(log, path)
+        text = path.read_text(encoding="utf-8")
+        table = text.split("\n", 2)[2]
+        n = len(log)
+        ours = best_of(lambda: parse_table(table, str(path), first_line=3), repeats)
+        theirs = best_of(
+            lambda: pd.read_csv(io.StringIO(table), dtype=str, keep_default_na=False,
+                                na_values=[""]),
+            repeats,
+        )
+        whole = best_of(lambda: read_csv_log(path), repeats)
+    per = 1e5 / n
+    print(f"{n} steps, {len(log.steps.columns)} columns (best of {repeats})")
+    print(f"  csv-module table parser (checked rows) : {ours * per:8.3f} s per 1e5 steps")
+    print(f"  pandas C parser (unchecked)            : {theirs * per:8.3f} s per 1e5 steps")
+    print(f"  ratio checked / pandas                 : {ours / theirs:8.2f}")
+    print(f"  read_csv_log (parse + schema checks)   : {whole * per:8.3f} s per 1e5 steps")
+
+
+if __name__ == "__main__":
+    main()
