@@ -63,7 +63,7 @@ def detect_format(path: str | os.PathLike) -> str:
     with open(p, "rb") as f:
         head = f.read(4096)
     if not head:
-        raise LogFormatError(p, f"an empty file (0 bytes); known formats: {_formats_list()}")
+        raise LogFormatError(p, "an empty file (0 bytes); expected a behaviour log")
     if head.startswith(_MCAP_MAGIC):
         return "mcap"
     text = head.decode("utf-8", errors="replace")
