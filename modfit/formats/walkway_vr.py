@@ -448,3 +448,21 @@ def read_walkway_vr(
         path, subjects=subjects, path_width=path_width, path_lookahead=path_lookahead
     )
     return BehaviourLog(steps, LogMeta(**meta), path=str(path))
+
+
+def read_trial_samples(path: str | Path) -> list[tuple]:
+    """Every sample of one ``SS_TRIAL_TASK.data`` file, as the reader parses it.
+
+    Returns
+    -------
+    list of tuple
+        ``(line, t, x, z, heading_vr, targets[K, 2], obstacles[J, 2], waypoints[W, 2])``
+        per sample, in file order (waypoints in the file's order; objects those
+        present at that line).
+
+    Raises
+    ------
+    modfit.errors.LogFormatError
+        For a malformed line (named by line and field).
+    """
+    return _read_trial(Path(path))["samples"]
