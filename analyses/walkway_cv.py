@@ -285,6 +285,8 @@ def leave_one_trial_out(
     tasks = []
     for key, data in datasets.items():
         eps = np.unique(data.episode)
+        if len(eps) < 2:  # nothing left to fit on
+            continue
         if max_folds is not None:
             eps = eps[:max_folds]
         for held in eps:
