@@ -157,11 +157,13 @@ def run_stage(stage: Stage, folder: Path, *, quick: bool, seed: int, jobs: int,
             "result_version") == wh.RESULT_VERSION
         if existed and current and not rerun:
             return "reused (finished run of this size; --rerun to run again)"
-        data = Path(walkway_data or wh.DEFAULT_DATA).expanduser().resolve()
-        if not data.is_dir() or not any(data.glob("subj*/*.data")):
-            raise BuildError(
-                f"walkway VR data not found in {data} (expected subjSS/SS_TRIAL_TASK.data); "
-                "pass --walkway-data DIR, or build from computed outputs with --from-outputs")
+        from analyses.walkway_data import DataNotFound, resolve_data_dir
+
+        try:
+            data = resolve_data_dir(walkway_data)
+        except DataNotFound as e:
+            raise BuildError(f"{e} (--walkway-data DIR here), or build from computed outputs "
+                             "with --from-outputs") from None
         command = ("python -m analyses.walkway_human --out " + str(folder)
                    + (" --quick" if quick else "") + f" --jobs {jobs}")
         wh.run(data, folder, quick=quick, jobs=jobs, seed=seed, command=command)
@@ -737,7 +739,7 @@ def build(out: Path | None = None, *, quick: bool = False, from_outputs: Path | 
     jobs : int
         Worker processes for the analyses that use them.
     walkway_data : Path, optional
-        The walkway VR folder (default ``analyses.walkway_human.DEFAULT_DATA``).
+        The walkway VR folder (default: ``$MODFIT_WALKWAY_DATA``).
     rerun : bool
         Run the walkway analysis again even if a finished run exists.
     manuscript : Path
