@@ -28,7 +28,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from modfit.walkway_rollout import Scene, as_points, centre_line_distance, rollout
+from modfit.walkway_rollout import Scene, as_points, centre_line_distance, rollouts
 
 SETTINGS = {"n_walks": 20, "end_radius_m": 0.5, "max_steps_factor": 2.0}
 PPC_VARIANTS = ("keep_going_vm", "expert", "expert_vm")
@@ -93,12 +93,12 @@ def trial_walks(log, records: dict, walkers: dict, *, settings: dict = SETTINGS,
             walker = walkers[(var, *key)]
             m = {k: [] for k in ("targets", "obstacles", "path_distance", "path_length",
                                  "reached_end")}
+            all_xy, counts = rollouts(walker, scene, rec.xy[0], heading, speed, nmax,
+                                      rng.uniform(0, 1, (K, nmax)), stop=rec.waypoints[-1],
+                                      stop_radius=settings["end_radius_m"])
             for k in range(K):
-                xy, taken, n_t, n_o = rollout(walker, scene, rec.xy[0], heading, speed, nmax,
-                                              uniforms=rng.uniform(0, 1, nmax),
-                                              stop=rec.waypoints[-1],
-                                              stop_radius=settings["end_radius_m"])
-                xy = xy[:taken + 1]
+                taken, n_t, n_o = (int(c) for c in counts[k])
+                xy = all_xy[k, :taken + 1]
                 m["targets"].append(n_t)
                 m["obstacles"].append(n_o)
                 m["path_distance"].append(centre_line_distance(xy, rec.waypoints).mean())

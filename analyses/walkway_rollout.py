@@ -39,7 +39,7 @@ from modfit.walkway_rollout import (
     Scene,
     as_points,
     point_along_path,
-    rollout,
+    rollouts,
     walker_from_params,
 )
 
@@ -126,9 +126,8 @@ def origin_scores(log, records: dict, walkers: dict, *, settings: dict = SETTING
             for var in variants:
                 w = walkers[(var, *key)]
                 U = rng.uniform(0.0, 1.0, (K, nmax))
-                samples = np.stack([rollout(w, scene, start, heading, v, nmax, uniforms=U[k])[0]
-                                    for k in range(K)])
-                greedy = rollout(w, scene, start, heading, v, nmax, greedy=True)[0]
+                samples = rollouts(w, scene, start, heading, v, nmax, U)[0]
+                greedy = rollouts(w, scene, start, heading, v, nmax, U[:1], greedy=True)[0][0]
                 walks[var] = (samples, greedy)
             d = np.radians(heading)
             for h, n in zip(horizons, ns, strict=True):

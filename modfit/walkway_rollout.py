@@ -227,6 +227,53 @@ def rollout_kernel(x0, z0, heading0, speed, n_steps, targets, obstacles, waypoin
     return taken, n_t, n_o
 
 
+@njit(cache=True)
+def rollout_many_kernel(x0, z0, heading0, speed, n_steps, targets, obstacles, waypoints,
+                        kinds, w, log_gamma, sign, kappa, costurn, turns_deg, feature_step,
+                        target_radius, obstacle_radius, half_width, lookahead,
+                        uniforms, greedy, stop_x, stop_z, stop_radius, out_xy, out_counts):
+    """:func:`rollout_kernel` once per row of ``uniforms[K, n_steps]``.
+
+    Positions into ``out_xy[K, n_steps + 1, 2]``; ``out_counts[K, 3]`` gets
+    (steps taken, targets collected, obstacles touched) of each walk.
+    """
+    for k in range(uniforms.shape[0]):
+        res = rollout_kernel(x0, z0, heading0, speed, n_steps, targets, obstacles, waypoints,
+                             kinds, w, log_gamma, sign, kappa, costurn, turns_deg, feature_step,
+                             target_radius, obstacle_radius, half_width, lookahead,
+                             uniforms[k], greedy, stop_x, stop_z, stop_radius, out_xy[k])
+        out_counts[k, 0] = res[0]
+        out_counts[k, 1] = res[1]
+        out_counts[k, 2] = res[2]
+
+
+def rollouts(walker: Walker, scene: Scene, start, heading0: float, speed: float, n_steps: int,
+             uniforms, *, greedy: bool = False, stop=None, stop_radius: float = 0.0):
+    """``K`` walks of ``walker`` through ``scene``, one per row of ``uniforms[K, n_steps]``.
+
+    Arguments as :func:`rollout`; with ``greedy`` every walk takes the most
+    probable turn (pass ``uniforms`` of shape ``[1, n_steps]``).
+
+    Returns
+    -------
+    xy : ndarray [K, n_steps + 1, 2]
+    counts : ndarray [K, 3] of int64
+        Steps taken, targets collected, obstacles touched.
+    """
+    U = np.ascontiguousarray(np.asarray(uniforms, dtype=float).reshape(-1, int(n_steps)))
+    sx, sz = (0.0, 0.0) if stop is None else (float(stop[0]), float(stop[1]))
+    xy = np.empty((U.shape[0], n_steps + 1, 2))
+    counts = np.empty((U.shape[0], 3), dtype=np.int64)
+    rollout_many_kernel(
+        float(start[0]), float(start[1]), float(heading0), float(speed), int(n_steps),
+        as_points(scene.targets), as_points(scene.obstacles), as_points(scene.waypoints),
+        walker.kinds, walker.w, walker.log_gamma, walker.sign, walker.kappa, walker.costurn,
+        walker.turns_deg, walker.feature_step, walker.target_radius, walker.obstacle_radius,
+        walker.half_width, walker.lookahead, U, bool(greedy),
+        sx, sz, float(stop_radius if stop is not None else 0.0), xy, counts)
+    return xy, counts
+
+
 def rollout_reference(walker: Walker, scene: Scene, start, heading0: float, speed: float,
                       n_steps: int, uniforms, greedy: bool, stop=None, stop_radius: float = 0.0):
     """Plain-Python reference of :func:`rollout_kernel` (same arguments, same returns + xy)."""
@@ -325,7 +372,7 @@ def rollout(walker: Walker, scene: Scene, start, heading0: float, speed: float, 
     xy = np.empty((n_steps + 1, 2))
     taken, n_t, n_o = rollout_kernel(
         float(start[0]), float(start[1]), float(heading0), float(speed), int(n_steps),
-        _pts(scene.targets), _pts(scene.obstacles), _pts(scene.waypoints),
+        as_points(scene.targets), as_points(scene.obstacles), as_points(scene.waypoints),
         walker.kinds, walker.w, walker.log_gamma, walker.sign, walker.kappa, walker.costurn,
         walker.turns_deg, walker.feature_step, walker.target_radius, walker.obstacle_radius,
         walker.half_width, walker.lookahead, np.asarray(uniforms, dtype=float), bool(greedy),
@@ -333,7 +380,8 @@ def rollout(walker: Walker, scene: Scene, start, heading0: float, speed: float, 
     return xy, int(taken), int(n_t), int(n_o)
 
 
-def _pts(a) -> np.ndarray:
+def as_points(a) -> np.ndarray:
+    """``a`` as a C-contiguous float array of ``(x, z)`` rows ``[N, 2]``."""
     return np.ascontiguousarray(np.asarray(a, dtype=float).reshape(-1, 2))
 
 
@@ -342,7 +390,7 @@ def point_along_path(waypoints, pos, distance: float) -> np.ndarray:
 
     Clipped at the path's last waypoint.
     """
-    wp = _pts(waypoints)
+    wp = as_points(waypoints)
     _, s0, _, _ = nearest_path_point(pos, 0.0, wp)
     seg = np.hypot(*np.diff(wp, axis=0).T)
     cum = np.concatenate([[0.0], np.cumsum(seg)])
@@ -353,7 +401,7 @@ def point_along_path(waypoints, pos, distance: float) -> np.ndarray:
 def centre_line_distance(xy, waypoints) -> np.ndarray:
     """Distance of each point ``xy[N, 2]`` to the path's centre line (polyline ``waypoints``)."""
     p = np.asarray(xy, dtype=float).reshape(-1, 2)[:, None, :]
-    wp = _pts(waypoints)
+    wp = as_points(waypoints)
     a, b = wp[:-1][None], wp[1:][None]
     ab = b - a
     L2 = np.maximum((ab**2).sum(-1), 1e-300)

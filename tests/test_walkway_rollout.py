@@ -112,3 +112,18 @@ def test_walker_from_params_refuses_latent():
 
     with pytest.raises(ValueError, match="active sets"):
         walker_from_params(EXPERT_MODELS["walkway-expert-latent"], {}, None)
+
+
+def test_batch_equals_single_walks():
+    from modfit.walkway_rollout import rollouts
+
+    rng = np.random.default_rng(7)
+    walker, scene = _walker(), _scene(rng)
+    U = rng.uniform(0, 1, (4, 25))
+    xy, counts = rollouts(walker, scene, scene.waypoints[0], 10.0, 0.2, 25, U,
+                          stop=scene.waypoints[-1], stop_radius=0.4)
+    for k in range(4):
+        one = rollout(walker, scene, scene.waypoints[0], 10.0, 0.2, 25, uniforms=U[k],
+                      stop=scene.waypoints[-1], stop_radius=0.4)
+        np.testing.assert_array_equal(xy[k], one[0])
+        assert tuple(counts[k]) == one[1:]
