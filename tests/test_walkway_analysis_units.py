@@ -1,0 +1,68 @@
+"""Units of the walkway analysis on hand-made trials: baselines, horizons, PPC measures."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from analyses import walkway_ppc as ppc
+from analyses import walkway_rollout as ro
+from analyses.walkway_data import TrialRecord
+from tests.test_walkway_rollout import _walker
+
+
+def _straight_trial(n=40, speed=0.2, offset=0.1, collected_at=None):
+    xy = np.column_stack([np.arange(n) * speed, np.full(n, offset)])
+    wp = np.array([[-1.0, 0.0], [(n - 1) * speed, 0.0]])
+    targets = [np.array([[3.0, 0.1]]) if collected_at is None or i < collected_at
+               else np.zeros((0, 2)) for i in range(n)]
+    obstacles = [np.zeros((0, 2))] * n
+    rec = TrialRecord("1", 5, "targ", xy, targets, obstacles, wp, wp)
+    steps = pd.DataFrame({"subject": "1", "info_trial": 5, "condition": "targ",
+                          "info_ref_dir": np.zeros(n - 1)})
+    meta = SimpleNamespace(settings={"candidate_turns_deg": list(np.arange(-7, 9) * 22.5),
+                                     "target_radius": 0.2134, "obstacle_radius": 0.1753})
+    return SimpleNamespace(steps=steps, meta=meta), {("1", 5): rec}
+
+
+def test_baselines_on_a_straight_walk():
+    log, records = _straight_trial()
+    walkers = {("keep_going_vm", "1", 5): _walker(w=(0.0, 0.0, 0.0), kappa=3.0)}
+    s = ro.origin_scores(log, records, walkers, settings={**ro.SETTINGS, "n_walks": 3})
+    # origins from recent_steps on; 2 m at 0.2 m per sample = 10 samples must remain
+    assert s["step"].min() == ro.SETTINGS["recent_steps"]
+    assert s["step"].max() == 39 - 10
+    assert set(s["n_samples"]) == {5, 10}
+    np.testing.assert_allclose(s["err_keep_going"], 0.0, atol=1e-12)
+    np.testing.assert_allclose(s["err_path_following"], 0.1, atol=1e-12)  # the lateral offset
+    np.testing.assert_allclose(s["err_keep_going_vm_greedy"], 0.0, atol=1e-12)
+    summary = ro.summarise(s, ["targ"])
+    assert summary["2"]["targ"]["err"]["path_following"] == pytest.approx(0.1)
+    g = ro.goal(summary, "keep_going_vm", "2", ["targ"])
+    assert g["met"] is False  # cannot beat a perfect keep going
+
+
+def test_person_measures_count_what_disappears_and_what_is_touched():
+    _, records = _straight_trial(collected_at=15)
+    rec = records[("1", 5)]
+    m = ppc.person_measures(rec, {"target": 0.2134, "obstacle": 0.1753})
+    assert m["targets"] == 1.0 and m["targets_geometric"] == 1.0
+    assert m["obstacles"] == 0.0
+    assert m["path_distance"] == pytest.approx(0.1)
+    assert m["path_length"] == pytest.approx(39 * 0.2)
+
+
+def test_ppc_walks_stop_at_the_end_and_summarise():
+    log, records = _straight_trial(offset=0.0, collected_at=15)
+    walkers = {("expert", "1", 5): _walker(w=(0.0, 0.0, 0.0), kappa=200.0)}
+    table, walks = ppc.trial_walks(log, records, walkers, settings={**ppc.SETTINGS,
+                                                                     "n_walks": 4})
+    model = table[table["who"] == "expert"].iloc[0]
+    # an almost deterministic straight walker on a straight path walks the person's walk
+    assert model["reached_end"] == 1.0
+    assert model["path_length"] == pytest.approx(records[("1", 5)].path_length, abs=0.8)
+    assert model["targets"] == 1.0
+    s = ppc.summarise(table, ["targ"])
+    assert s["targ"]["models"]["expert"]["within_spread"]["targets"]
+    assert len(walks[("expert", "1", 5)]) == 4
