@@ -54,8 +54,8 @@ def render(res: dict) -> str:
     L.append("## Data and one correction\n")
     L.append(
         "Read with `read_walkway_vr` (`docs/walkway.md`). The files list the waypoints in one "
-        "order, but the walker goes the other way in every other trial (starting at the elevator "
-        f"end): {pdir['n_reversed']} of {pdir['n_trials']} trials. With the files' order the "
+        "order, but the walker goes the other way (starting at the elevator end) in "
+        f"{pdir['n_reversed']} of {pdir['n_trials']} trials. With the files' order the "
         f"path look-ahead point ({st['path_lookahead_m']} m further along the waypoints) would lie "
         "behind the walker: "
         f"over moving steps it would be in front (|angle| < 90 deg) on "
@@ -78,7 +78,10 @@ def render(res: dict) -> str:
         "Hessian is not positive definite, typically a parameter at a bound); SEs of the "
         "normalised weights `w_m / sum w` by sampling the Laplace posterior. Because weights and "
         "discounts trade off, the weights are also fitted with every discount fixed at "
-        f"{st['fixed_gamma']} (`expert_fixed_gamma`).\n"
+        f"{st['fixed_gamma']} (`expert_fixed_gamma`). Settings that are modfit's, not the "
+        f"chapter's or Zhang et al.'s: the path width and look-ahead ({st['path_lookahead_m']} m), "
+        "the persistence terms, the fixed common discount, and every setting of the multi-step "
+        "prediction and the predictive check below.\n"
     )
     L.append(
         "Held-out prediction: leave one trial out within subject and condition (fit on the "
