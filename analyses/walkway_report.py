@@ -362,6 +362,24 @@ def _zhang_section(res: dict) -> list[str]:
     return L
 
 
+def _pooled(pp: dict, pick) -> dict:
+    """Trial-weighted mean over conditions of the ``mean`` of each measure picked by ``pick``."""
+    conds = [c for c, e in pp.items() if _has(pick, e)]
+    tot = sum(pp[c]["n_trials"] for c in conds)
+    keys = pick(pp[conds[0]]).keys() if conds else []
+    return {k: sum(pick(pp[c])[k]["mean"] * pp[c]["n_trials"] for c in conds) / tot
+            for k in keys if isinstance(pick(pp[conds[0]])[k], dict)
+            and "mean" in pick(pp[conds[0]])[k]}
+
+
+def _has(pick, e) -> bool:
+    try:
+        pick(e)
+    except KeyError:
+        return False
+    return True
+
+
 def _findings(res: dict) -> list[str]:
     """What the data show, stated from the numbers whichever way they fall."""
     st, ho = res["settings"], res["heldout"]["by_condition"]
@@ -391,6 +409,15 @@ def _findings(res: dict) -> list[str]:
                         "model's" if "keep_going_vm" in vs else "")
                      + " (all conditions; per condition in the tables above).")
             break
+    for h, per in ro.items():
+        errs = {m: v for m, v in per["all"]["err"].items() if m not in ("keep_going",
+                                                                       "path_following")}
+        if errs:
+            best = min(errs, key=errs.get)
+            pf = per["all"]["err"]["path_following"]
+            L.append(f"- The closest model walk after about {h} m is `{best}` at "
+                     f"{_f(errs[best], 3)} m, against path following's {_f(pf, 3)} m "
+                     f"({'closer' if errs[best] < pf else 'not closer'}).")
     for m, g in res["rollout"]["goal"].items():
         fails = [c for c, r in g["by_condition"].items()
                  if not (r["below_keep_going_by_margin"] and r["below_path_following"])]
@@ -404,6 +431,13 @@ def _findings(res: dict) -> list[str]:
         ok = [c for c, w in rows.items() if w["targets"] and w["obstacles"]]
         L.append(f"- Predictive check, `{m}`: targets and obstacles within the people's spread in "
                  f"{', '.join(ok) or 'no condition'} of {', '.join(rows)}.")
+        model = _pooled(pp, lambda e, m=m: e["models"][m])
+        person = _pooled(pp, lambda e: e["person"])
+        L.append(f"- Its whole-trial walks keep a mean distance of {_f(model['path_distance'], 2)} "
+                 f"m from the path's centre line, the people {_f(person['path_distance'], 2)} m; "
+                 f"they reach the path's end in {_f(100 * model['reached_end'], 0)} % of walks "
+                 f"and walk {_f(model['path_length'], 1)} m per trial against the people's "
+                 f"{_f(person['path_length'], 1)} m.")
         break
     zf = res["fits"].get("zhang", [])
     if zf:
