@@ -16,10 +16,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from analyses.walkway_cv import MOVING_MIN_M
+
 DATA_ENV = "MODFIT_WALKWAY_DATA"
 """Environment variable naming the data folder when ``--data`` is not given."""
-MOVING_MIN_M = 0.05
-"""Steps with a displacement at least this long (m) count as moving."""
 
 _NAME = re.compile(r"^(\d+)_(\d+)_(\d+)\.data$")
 

@@ -171,7 +171,7 @@ def latent_agreement(log, *, starts: int, seed=0) -> tuple[dict, pd.DataFrame]:
         "confusion": {"rows_instructed_cols_inferred": order,
                       "counts": conf.to_numpy().tolist()},
         "mean_p_instructed": float(trials["p_instructed"].mean()),
-        "params": _records(params, ["subject"] + [c for c in params.columns
+        "params": table_records(params, ["subject"] + [c for c in params.columns
                                                   if c.startswith(("w_", "gamma_", "kappa",
                                                                    "se_"))]
                            + ["loglik", "n_obs"]),
@@ -179,6 +179,7 @@ def latent_agreement(log, *, starts: int, seed=0) -> tuple[dict, pd.DataFrame]:
     return summary, trials
 
 
-def _records(df: pd.DataFrame, cols) -> list[dict]:
+def table_records(df: pd.DataFrame, cols) -> list[dict]:
+    """The rows of ``df`` as dicts, with the columns of ``cols`` that it has."""
     cols = [c for c in cols if c in df.columns]
     return df[cols].to_dict(orient="records")

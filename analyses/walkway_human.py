@@ -59,11 +59,11 @@ from analyses.walkway_figures import plot_heldout, plot_trajectories, plot_weigh
 from analyses.walkway_fits import (  # noqa: E402
     CONDITIONS,
     MODULES,
-    _records,
     claim_test,
     condition_datasets,
     fit_conditions,
     latent_agreement,
+    table_records,
     weight_means,
 )
 
@@ -334,15 +334,15 @@ def run(data_dir: Path, out_dir: Path, *, quick: bool = False, jobs: int = 1, se
             "note": "share of moving steps with the path look-ahead point in front of the "
                     "walker (|angle| < 90 deg), mean over trials",
         },
-        "fits": {name: _records(t, fit_cols) for name, t in fits.items()},
+        "fits": {name: table_records(t, fit_cols) for name, t in fits.items()},
         "normalised_weights": {
             name: weight_means(t, [f"wn_{m}" for m in MODULES]) for name, t in fits.items()},
         "claims": {name: claim_test(t) for name, t in fits.items()},
         "latent": latent,
         "heldout": {
             "by_condition": _by_cond(summary),
-            "vs_keep_going": _records(comps, list(comps.columns)),
-            "vs_keep_going_vm": None if comps_vm is None else _records(
+            "vs_keep_going": table_records(comps, list(comps.columns)),
+            "vs_keep_going_vm": None if comps_vm is None else table_records(
                 comps_vm, list(comps_vm.columns)),
             "beats_keep_going": beats,
         },

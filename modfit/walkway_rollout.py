@@ -104,7 +104,9 @@ def walker_from_params(model: ExpertModel, params: dict, meta) -> Walker:
                          "closed-form module values")
     modules = model.module_names(meta)
     geo = geometry_settings(meta)
-    w, g, kappa = model._arrays(params, modules)
+    w = np.array([float(params[f"w_{m}"]) for m in modules])
+    g = np.array([float(params[f"gamma_{m}"]) for m in modules])
+    kappa = float(params.get("kappa", 0.0))
     return Walker(
         kinds=np.array([module_kind(m) for m in modules], dtype=np.int64),
         w=w,
