@@ -9,8 +9,6 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import pytest
-
 PACKAGE = Path(__file__).resolve().parents[1] / "modfit"
 
 
@@ -21,12 +19,25 @@ def module_name(path: Path) -> str:
     return ".".join(parts)
 
 
+def _runtime_nodes(tree: ast.AST):
+    """Every node of ``tree`` except those under ``if TYPE_CHECKING:`` (annotations only)."""
+    todo = [tree]
+    while todo:
+        node = todo.pop()
+        yield node
+        if isinstance(node, ast.If) and isinstance(node.test, ast.Name) \
+                and node.test.id == "TYPE_CHECKING":
+            todo.extend(node.orelse)
+        else:
+            todo.extend(ast.iter_child_nodes(node))
+
+
 def import_graph() -> dict[str, set[str]]:
     modules = {module_name(p): p for p in PACKAGE.rglob("*.py")}
     graph: dict[str, set[str]] = {m: set() for m in modules}
     for name, path in modules.items():
         is_package = path.name == "__init__.py"
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        for node in _runtime_nodes(ast.parse(path.read_text(), str(path))):
             targets: list[str] = []
             if isinstance(node, ast.Import):
                 targets = [a.name for a in node.names]
@@ -94,20 +105,9 @@ def test_the_graph_sees_lazy_and_relative_imports():
     assert "modfit.simulate" in graph["modfit.models.agent_models"]  # inside a method
 
 
-#: Being removed on another branch (issue 11, Structure 3); when it is gone the
-#: strict xfail below fails, and this entry goes.
-KNOWN = [["modfit.formats.log", "modfit.formats.validate"]]
-
-
 def test_no_import_cycles():
-    found = [c for c in cycles(import_graph()) if c not in KNOWN]
-    assert not found, "import cycles: " + "; ".join(" <-> ".join(c) for c in found)
-
-
-@pytest.mark.xfail(strict=True, reason="formats/log.py <-> formats/validate.py, fixed elsewhere")
-def test_known_cycles_are_gone():
     found = cycles(import_graph())
-    assert not [c for c in found if c in KNOWN]
+    assert not found, "import cycles: " + "; ".join(" <-> ".join(c) for c in found)
 
 
 LOWER_LAYERS = ("modfit.agent", "modfit.formats", "modfit.kernels", "modfit.models",
