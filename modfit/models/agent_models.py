@@ -17,6 +17,7 @@ import numpy as np
 from modfit.agent.adapters import JointModule, SameModules
 from modfit.agent.agent import kalman_size, table_shape
 from modfit.agent.config import (
+    EPISODE_END_RULES,
     HP_ALPHA,
     HP_BETA,
     HP_P0,
@@ -25,11 +26,13 @@ from modfit.agent.config import (
     HP_R0,
     HP_SIGMA_OBS2,
     HP_TAU,
+    N_HP,
     AgentConfig,
 )
 from modfit.agent.spec import ReplayData
 from modfit.errors import ModelSpecError
 from modfit.kernels import agent as kernels
+from modfit.kernels import agent_grad
 from modfit.models.parameters import Parameter
 from modfit.models.spec import ModelSpec
 
@@ -59,9 +62,40 @@ PARAMETERS = {
 }
 
 
+def recorded_episode_end(meta, subject: str | None = None) -> str | None:
+    """The episode-end rule a log records (None when it records none).
+
+    Looked up in the subject's facts, then the generating agent's settings
+    (``generator["agent"]``, written by ``modfit simulate``), then the task
+    settings.
+    """
+    facts = (meta.subjects or {}).get(subject, {}) if subject is not None else {}
+    agent = (meta.generator or {}).get("agent") or {}
+    for where, source in (
+        (f"subject {subject!r}", facts),
+        ("generator.agent", agent),
+        ("settings", meta.settings or {}),
+    ):
+        rule = source.get("episode_end") if isinstance(source, dict) else None
+        if rule is None:
+            continue
+        if rule not in EPISODE_END_RULES:
+            raise ModelSpecError(
+                f"the log's {where} records episode_end={rule!r}; "
+                f"expected one of {EPISODE_END_RULES}"
+            )
+        return str(rule)
+    return None
+
+
 @dataclass
 class AgentData:
-    """One subject's steps, in the model's view, with what the kernel needs."""
+    """One subject's steps, in the model's view, with what the kernels need.
+
+    ``episode_end`` is the rule the likelihood replays (the log's, see
+    :meth:`AgentModel.episode_end_for`); ``dims``, ``steps`` and ``rewards``
+    are the packed arrays of :mod:`modfit.kernels.agent_grad`.
+    """
 
     replay: ReplayData
     n_actions: np.ndarray
@@ -70,6 +104,14 @@ class AgentData:
     kalman_n: int
     shared: bool
     subject: str = ""
+    episode_end: str = "terminal"
+    dims: np.ndarray | None = None
+    steps: np.ndarray | None = None
+    rewards: np.ndarray | None = None
+
+    @property
+    def terminal(self) -> bool:
+        return self.episode_end == "terminal"
 
     @property
     def n_obs(self) -> int:
@@ -150,8 +192,26 @@ class AgentModel:
     def make_adapter(self):
         return self.adapter()
 
+    def episode_end_for(self, log, subject: str | None = None) -> str:
+        """The episode-end rule to replay ``log`` (or one subject of it) with.
+
+        The log's recorded rule (:func:`recorded_episode_end`); a model that
+        declares its own rule (``settings["episode_end"]``) refuses a log that
+        records another. Neither: modfit's default, ``"terminal"``.
+        """
+        recorded = recorded_episode_end(log.meta, subject)
+        declared = self.settings.get("episode_end")
+        if declared is not None and recorded is not None and declared != recorded:
+            raise ModelSpecError(
+                f"model {self.name!r} replays episode ends with the {declared!r} rule, "
+                f"but {log.path} was recorded with episode_end={recorded!r}; "
+                f"use a model with the log's rule"
+            )
+        return declared or recorded or "terminal"
+
     def check_log(self, log) -> None:
         """Refuse a log this model cannot score, saying what is missing."""
+        self.episode_end_for(log)
         meta = log.meta
         if meta.settings.get("rewards_observed", True) is False:
             raise ModelSpecError(
@@ -177,21 +237,52 @@ class AgentModel:
                     f"subject {subject!r} of {log.path} lacks some reward_<module> values"
                 )
         M, S, A = table_shape(modules)
+        n_actions = np.array([m.n_actions for m in modules], dtype=np.int64)
+        rule = self.episode_end_for(log, subject)
+        cfg = self.config()
+        steps, rewards = agent_grad.pack_steps(replay, S, A)
         return AgentData(
             replay=replay,
-            n_actions=np.array([m.n_actions for m in modules], dtype=np.int64),
+            n_actions=n_actions,
             S=S,
             A=A,
             kalman_n=kalman_size(modules, self.credit),
             shared=shared,
             subject=subject,
+            episode_end=rule,
+            dims=agent_grad.make_dims(
+                cfg.credit_code, shared, rule == "terminal", cfg.reset_each_episode, S, A,
+                n_actions,
+            ),
+            steps=steps,
+            rewards=rewards,
         )
 
     def default_free_for(self, meta=None) -> tuple[str, ...]:
         return self.default_free
 
+    def settings_layout(self) -> tuple[np.ndarray, np.ndarray]:
+        """``layout, base`` of :mod:`modfit.kernels.agent_grad` for this model's parameters."""
+        names = list(self.parameter_names)
+        cfg = self.config()
+        layout = np.full(agent_grad.N_SETTINGS, -1, dtype=np.int64)
+        for name, j in HP_INDEX.items():
+            if name in names:
+                layout[j] = names.index(name)
+        layout[agent_grad.GAMMA] = names.index("gamma")
+        base = np.empty(agent_grad.N_SETTINGS)
+        base[:N_HP] = cfg.packed()
+        base[agent_grad.GAMMA] = float(cfg.gammas(1)[0])
+        return layout, base
+
     def spec(self, meta=None) -> ModelSpec:
-        """The likelihood as a :class:`~modfit.models.ModelSpec` (any log's modules)."""
+        """The likelihood as a :class:`~modfit.models.ModelSpec` (any log's modules).
+
+        ``loglik_grad`` gives the exact gradient (forward-mode sensitivities,
+        :mod:`modfit.kernels.agent_grad`) for every credit rule but ``kalman``,
+        whose spec has none (fitters then use finite differences). The
+        episode-end rule is the one the data was prepared with (the log's).
+        """
         params = self.parameters()
         names = [p.name for p in params]
         base_cfg = self.config()
@@ -199,8 +290,9 @@ class AgentModel:
         hp_cols = np.array([HP_INDEX.get(n, -1) for n in names])
         gamma_col = names.index("gamma")
         credit = base_cfg.credit_code
-        terminal = base_cfg.terminal_code == 1
         reset_each = base_cfg.reset_each_episode
+        layout, base = self.settings_layout()
+        no_logp = np.empty(0)
 
         theta_cols = np.flatnonzero(hp_cols >= 0)
         hp_targets = hp_cols[theta_cols]
@@ -218,7 +310,7 @@ class AgentModel:
             hp[hp_targets] = theta[theta_cols]
             gamma = np.full(d.n_modules, theta[gamma_col])
             return kernels.replay_loglik(
-                hp, gamma, credit, terminal, reset_each, data.shared, data.n_actions,
+                hp, gamma, credit, data.terminal, reset_each, data.shared, data.n_actions,
                 data.S, data.A, data.kalman_n, d.episode, d.active, d.states, d.actions,
                 d.reward, d.module_rewards, data.logp_buffer(),
             )
@@ -227,10 +319,21 @@ class AgentModel:
             d = data.replay
             HP, GAM = pack(thetas, d.n_modules)
             return kernels.replay_loglik_batch(
-                HP, GAM, credit, terminal, reset_each, data.shared, data.n_actions,
+                HP, GAM, credit, data.terminal, reset_each, data.shared, data.n_actions,
                 data.S, data.A, data.kalman_n, d.episode, d.active, d.states, d.actions,
                 d.reward, d.module_rewards,
             )
+
+        def loglik_grad(
+            theta: np.ndarray, data: AgentData, which: np.ndarray
+        ) -> tuple[float, np.ndarray]:
+            which = np.asarray(which, dtype=np.int64)
+            grad = np.empty(which.shape[0])
+            ll = agent_grad.replay_loglik_grad(
+                np.asarray(theta, dtype=np.float64), which, layout, base, data.dims,
+                data.steps, data.rewards, no_logp, grad,
+            )
+            return ll, grad
 
         return ModelSpec(
             name=self.name,
@@ -239,11 +342,12 @@ class AgentModel:
             loglik_batch=loglik_batch,
             description=self.description,
             n_obs=lambda data: data.n_obs,
+            loglik_grad=None if self.credit == "kalman" else loglik_grad,
         )
 
     def step_logprobs(self, params: dict, data: AgentData) -> np.ndarray:
         """Per-step log-probability of the observed action(s) at ``params``."""
-        cfg = self.config(params)
+        cfg = self.config(params, episode_end=data.episode_end)
         d = data.replay
         logp = np.empty(d.n_steps)
         kernels.replay_loglik(

@@ -13,6 +13,10 @@ import math
 import numpy as np
 
 from modfit.agent.config import AgentConfig
+from modfit.kernels.reference import dual
+
+#: The agent's numeric settings; ``ReferenceAgent(numbers=...)`` may replace any of them.
+NUMBERS = ("alpha", "beta", "tau", "gamma", "sigma_obs2", "q", "p0", "q0", "r0")
 
 
 class ReferenceAgent:
@@ -26,26 +30,39 @@ class ReferenceAgent:
         Each module's state and action counts.
     shared : bool
         Shared action space (eq. 10) or separate action spaces.
+    numbers : dict, optional
+        Values replacing the config's numeric settings (``NUMBERS``), e.g.
+        :class:`~modfit.kernels.reference.dual.Dual` numbers to differentiate
+        the likelihood (``gamma`` then applies to every module).
     """
 
-    def __init__(self, config: AgentConfig, n_states, n_actions, shared: bool):
+    def __init__(self, config: AgentConfig, n_states, n_actions, shared: bool, numbers=None):
         self.config = config
         self.n_states = [int(s) for s in n_states]
         self.n_actions = [int(a) for a in n_actions]
         self.shared = shared
         self.M = len(self.n_states)
-        self.gamma = list(config.gammas(self.M))
+        self.num = {name: getattr(config, name) for name in NUMBERS}
+        self.num.update(numbers or {})
+        if numbers and "gamma" in numbers:
+            self.gamma = [numbers["gamma"]] * self.M
+        else:
+            self.gamma = list(config.gammas(self.M))
+        plain = all(isinstance(v, (int, float)) for v in (numbers or {}).values())
+        self._dtype = float if plain else object
         self.reset()
+
+    def _table(self, value) -> list[np.ndarray]:
+        return [
+            np.full((s, a), value, dtype=self._dtype)
+            for s, a in zip(self.n_states, self.n_actions, strict=True)
+        ]
 
     def reset(self) -> None:
         c = self.config
-        self.Q = [np.full((s, a), c.q0) for s, a in zip(self.n_states, self.n_actions, strict=True)]
-        self.rhat = [
-            np.full((s, a), c.r0) for s, a in zip(self.n_states, self.n_actions, strict=True)
-        ]
-        self.var = [
-            np.full((s, a), c.p0) for s, a in zip(self.n_states, self.n_actions, strict=True)
-        ]
+        self.Q = self._table(self.num["q0"])
+        self.rhat = self._table(self.num["r0"])
+        self.var = self._table(self.num["p0"])
         self.entries = [
             (i, s, a)
             for i in range(self.M)
@@ -59,7 +76,7 @@ class ReferenceAgent:
     # eq. 10 -----------------------------------------------------------------
     def action_probabilities(self, states, active) -> list[list[float]]:
         """Per active module (separate) or once (shared): softmax probabilities."""
-        tau = self.config.tau
+        tau = self.num["tau"]
         if self.shared:
             mods = [i for i in range(self.M) if active[i]]
             n = self.n_actions[mods[0]]
@@ -75,9 +92,9 @@ class ReferenceAgent:
         probs = self.action_probabilities(states, active)
         if self.shared:
             first = next(i for i in range(self.M) if active[i])
-            return math.log(probs[0][actions[first]])
+            return dual.log(probs[0][actions[first]])
         mods = [i for i in range(self.M) if active[i]]
-        return sum(math.log(p[actions[i]]) for p, i in zip(probs, mods, strict=True))
+        return sum(dual.log(p[actions[i]]) for p, i in zip(probs, mods, strict=True))
 
     def act(self, states, active, rng) -> tuple[np.ndarray, float]:
         """Sample the action(s): one ``rng.random()`` per softmax, as the kernel."""
@@ -100,6 +117,7 @@ class ReferenceAgent:
     # eqs. 14-20 and 17-18 ------------------------------------------------------
     def learn(self, states, actions, active, G, own_rewards, last_step: bool) -> None:
         c = self.config
+        alpha = self.num["alpha"]
         mods = [i for i in range(self.M) if active[i]]
         # SARSA for the previous transition: (s', a') are this step's.
         for i in mods:
@@ -110,36 +128,37 @@ class ReferenceAgent:
                     + self.gamma[i] * self.Q[i][states[i], actions[i]]
                     - self.Q[i][ps, pa]
                 )
-                self.Q[i][ps, pa] += c.alpha * dq
+                self.Q[i][ps, pa] += alpha * dq
                 self.pending[i] = None
         self._credit(mods, states, actions, G, own_rewards)
         for i in mods:
             s, a = states[i], actions[i]
             if self.gamma[i] == 0.0 or (last_step and c.episode_end == "terminal"):
-                self.Q[i][s, a] += c.alpha * (self.rhat[i][s, a] - self.Q[i][s, a])
+                self.Q[i][s, a] += alpha * (self.rhat[i][s, a] - self.Q[i][s, a])
             else:
                 self.pending[i] = (s, a)
 
     def _credit(self, mods, states, actions, G, own_rewards) -> None:
         c = self.config
+        beta, sigma_obs2, q = self.num["beta"], self.num["sigma_obs2"], self.num["q"]
         here = {i: (states[i], actions[i]) for i in mods}
         if c.credit in ("fixed", "variance"):
             delta = G - sum(self.rhat[i][here[i]] for i in mods)  # eq. 15
             total_var = sum(self.var[i][here[i]] for i in mods)
             for i in mods:
                 if c.credit == "fixed":
-                    self.rhat[i][here[i]] += c.beta * delta  # eqs. 14, 16
+                    self.rhat[i][here[i]] += beta * delta  # eqs. 14, 16
                 else:
-                    denom = total_var + c.sigma_obs2
+                    denom = total_var + sigma_obs2
                     b = self.var[i][here[i]] / denom if denom > 0 else 0.0  # eq. 20
                     self.rhat[i][here[i]] += b * delta
-                    self.var[i][here[i]] = (1 - b) * self.var[i][here[i]] + c.q
+                    self.var[i][here[i]] = (1 - b) * self.var[i][here[i]] + q
         elif c.credit == "noise":
             for i in mods:
-                self.rhat[i][here[i]] += c.beta * (G - self.rhat[i][here[i]])
+                self.rhat[i][here[i]] += beta * (G - self.rhat[i][here[i]])
         elif c.credit == "oracle":
             for i in mods:
-                self.rhat[i][here[i]] += c.beta * (own_rewards[i] - self.rhat[i][here[i]])
+                self.rhat[i][here[i]] += beta * (own_rewards[i] - self.rhat[i][here[i]])
         else:
             self._kalman(mods, here, G)
 
@@ -183,9 +202,15 @@ def schedule_softmax(V, n_choose: int, temp: float, rng) -> np.ndarray:
     return chosen
 
 
-def reference_loglik(config: AgentConfig, n_states, n_actions, shared: bool, data) -> float:
-    """Log-likelihood of a subject's actions (``ReplayData``), the slow, plain way."""
-    agent = ReferenceAgent(config, n_states, n_actions, shared)
+def reference_loglik(
+    config: AgentConfig, n_states, n_actions, shared: bool, data, numbers=None
+):
+    """Log-likelihood of a subject's actions (``ReplayData``), the slow, plain way.
+
+    With ``numbers`` (see :class:`ReferenceAgent`) the result is of their type,
+    e.g. a Dual holding the gradient.
+    """
+    agent = ReferenceAgent(config, n_states, n_actions, shared, numbers)
     total = 0.0
     T = data.n_steps
     for t in range(T):
@@ -204,9 +229,9 @@ def reference_loglik(config: AgentConfig, n_states, n_actions, shared: bool, dat
     return total
 
 
-def _softmax(u: list[float]) -> list[float]:
+def _softmax(u: list) -> list:
     top = max(u)
-    e = [math.exp(x - top) for x in u]
+    e = [dual.exp(x - top) for x in u]
     z = sum(e)
     return [x / z for x in e]
 
