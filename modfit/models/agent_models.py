@@ -32,7 +32,7 @@ from modfit.agent.config import (
 from modfit.agent.spec import ReplayData
 from modfit.errors import ModelSpecError
 from modfit.kernels import agent as kernels
-from modfit.kernels import agent_grad
+from modfit.kernels import agent_grad, agent_myopic
 from modfit.models.parameters import Parameter
 from modfit.models.spec import ModelSpec
 
@@ -293,6 +293,8 @@ class AgentModel:
         reset_each = base_cfg.reset_each_episode
         layout, base = self.settings_layout()
         no_logp = np.empty(0)
+        # gamma = 0 and a credit rule without variances: the specialised kernels
+        myopic_rule = self.credit in ("fixed", "noise", "oracle")
 
         theta_cols = np.flatnonzero(hp_cols >= 0)
         hp_targets = hp_cols[theta_cols]
@@ -305,6 +307,10 @@ class AgentModel:
             return HP, GAM
 
         def loglik(theta: np.ndarray, data: AgentData) -> float:
+            if myopic_rule and theta[gamma_col] == 0.0:
+                return agent_myopic.myopic_loglik(
+                    theta, layout, base, data.dims, data.steps, data.rewards
+                )
             d = data.replay
             hp = base_hp.copy()
             hp[hp_targets] = theta[theta_cols]
@@ -316,6 +322,12 @@ class AgentModel:
             )
 
         def loglik_batch(thetas: np.ndarray, data: AgentData) -> np.ndarray:
+            thetas = np.atleast_2d(thetas)
+            if myopic_rule and (thetas[:, gamma_col] == 0.0).all():
+                return agent_myopic.myopic_loglik_batch(
+                    np.ascontiguousarray(thetas, dtype=np.float64), layout, base, data.dims,
+                    data.steps, data.rewards,
+                )
             d = data.replay
             HP, GAM = pack(thetas, d.n_modules)
             return kernels.replay_loglik_batch(
@@ -329,7 +341,12 @@ class AgentModel:
         ) -> tuple[float, np.ndarray]:
             which = np.asarray(which, dtype=np.int64)
             grad = np.empty(which.shape[0])
-            ll = agent_grad.replay_loglik_grad(
+            kernel = (
+                agent_myopic.myopic_loglik_grad
+                if myopic_rule and theta[gamma_col] == 0.0
+                else agent_grad.replay_loglik_grad
+            )
+            ll = kernel(
                 np.asarray(theta, dtype=np.float64), which, layout, base, data.dims,
                 data.steps, data.rewards, no_logp, grad,
             )

@@ -1,0 +1,270 @@
+"""Specialised replay of myopic delta-rule learners (gamma = 0), value and gradient.
+
+With every discount 0 (the bandit and bimanual models) a learner has no
+pending SARSA update: after credit assignment each active module's value
+moves toward its reward estimate at once, ``Q += alpha * (rhat - Q)``, and the
+episode-end rule does not matter. These kernels are the steps of
+:mod:`modfit.kernels.agent_grad` for that case (credit rules ``fixed``,
+``noise``, ``oracle``), on the same packed data and with the same signature;
+tests compare them with the generic kernel and with the plain-Python
+reference.
+
+What makes them fast: no pending updates and no variance table; the softmax
+log-probability is ``-log sum_b exp(x_b)`` with ``x_b = (U_b - U_a) / tau``
+(``U`` the summed values, ``a`` the chosen action), one ``exp`` per action
+other than the chosen one and no ``log`` per step: the sums are multiplied
+together and their ``log`` taken when the product grows large and at the end.
+A step whose largest ``x_b`` exceeds ``X_BIG`` (a nearly impossible choice)
+is scored by the shifted, overflow-free form instead.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from modfit.agent.config import HP_ALPHA, HP_BETA, HP_Q0, HP_R0, HP_TAU
+from modfit.kernels.agent_grad import (
+    CREDIT_FIXED,
+    CREDIT_NOISE,
+    D_A,
+    D_CREDIT,
+    D_NACT,
+    D_RESET,
+    D_S,
+    D_SHARED,
+    FIRST,
+    settings_from,
+    unit_rows,
+)
+
+#: Above this offset ``exp`` is not multiplied into the running product.
+X_BIG = 30.0
+#: The running product of per-step sums is folded into the log above this.
+PRODUCT_MAX = 1e250
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _offsets(Q, steps, t, lo, hi, M, a, nA, itau, x):
+    """``x[b] = (U_b - U_a) / tau`` over modules ``lo..hi-1``; return ``max_b x[b]``."""
+    for b in range(nA):
+        x[b] = 0.0
+    for j in range(lo, hi):
+        row = steps[t, 1 + j]
+        if row >= 0:
+            qa = Q[row + a]
+            for b in range(nA):
+                x[b] += Q[row + b] - qa
+    top = 0.0
+    for b in range(nA):
+        x[b] *= itau
+        if x[b] > top:
+            top = x[b]
+    return top
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _sum_exp(x, a, nA, shift):
+    """``sum_b exp(x_b - shift)``, with ``exp(x_a - shift)`` as the first term."""
+    s = 1.0 if shift == 0.0 else np.exp(-shift)
+    x[a] = -np.inf
+    for b in range(nA):
+        s += np.exp(x[b] - shift)
+    x[a] = 0.0
+    return s
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _active_range(M, i, shared):
+    """The modules whose values enter softmax ``i``: all (shared) or module ``i`` alone."""
+    if shared:
+        return 0, M
+    return i, i + 1
+
+
+@njit(cache=True, nogil=True)
+def myopic_loglik(theta, layout, base, dims, steps, rewards):
+    """Log-likelihood of a myopic learner's actions (see the module docstring)."""
+    hp = settings_from(theta, layout, base)
+    alpha, beta, itau = hp[HP_ALPHA], hp[HP_BETA], 1.0 / hp[HP_TAU]
+    credit, shared, reset_each = dims[D_CREDIT], dims[D_SHARED] == 1, dims[D_RESET] == 1
+    S, A = dims[D_S], dims[D_A]
+    T = steps.shape[0]
+    M = (steps.shape[1] - 1) // 2
+    Q, R = np.empty(M * S * A), np.empty(M * S * A)
+    x = np.empty(A)
+    log_part, product = 0.0, 1.0
+    for t in range(T):
+        if t == 0 or (reset_each and (steps[t, 0] & FIRST) != 0):
+            Q[:] = hp[HP_Q0]
+            R[:] = hp[HP_R0]
+        for i in range(M):
+            if steps[t, 1 + i] < 0:
+                continue
+            a = steps[t, 1 + M + i]
+            nA = dims[D_NACT + i]
+            lo, hi = _active_range(M, i, shared)
+            if nA == 2 and hi - lo == 1:
+                row = steps[t, 1 + i]
+                top = (Q[row + 1 - a] - Q[row + a]) * itau
+                if top < X_BIG:
+                    product *= 1.0 + np.exp(top)
+                else:
+                    log_part += top + np.log1p(np.exp(-top))
+            else:
+                top = _offsets(Q, steps, t, lo, hi, M, a, nA, itau, x)
+                if top < X_BIG:
+                    product *= _sum_exp(x, a, nA, 0.0)
+                else:
+                    log_part += top + np.log(_sum_exp(x, a, nA, top))
+            if product > PRODUCT_MAX:
+                log_part += np.log(product)
+                product = 1.0
+            if shared:
+                break
+        G = rewards[t, 0]
+        delta = G
+        if credit == CREDIT_FIXED:
+            for i in range(M):
+                row = steps[t, 1 + i]
+                if row >= 0:
+                    delta -= R[row + steps[t, 1 + M + i]]
+        for i in range(M):
+            row = steps[t, 1 + i]
+            if row < 0:
+                continue
+            e = row + steps[t, 1 + M + i]
+            if credit == CREDIT_FIXED:
+                R[e] += beta * delta
+            elif credit == CREDIT_NOISE:
+                R[e] += beta * (G - R[e])
+            else:
+                R[e] += beta * (rewards[t, 1 + i] - R[e])
+            Q[e] += alpha * (R[e] - Q[e])
+    return -(log_part + np.log(product))
+
+
+@njit(cache=True, nogil=True)
+def myopic_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_out, grad_out):
+    """:func:`myopic_loglik` and its gradient wrt ``theta[which]`` (signature of the generic)."""
+    hp = settings_from(theta, layout, base)
+    alpha, beta, itau = hp[HP_ALPHA], hp[HP_BETA], 1.0 / hp[HP_TAU]
+    units = unit_rows(which, layout)
+    d_alpha, d_beta, d_tau = units[HP_ALPHA], units[HP_BETA], units[HP_TAU]
+    credit, shared, reset_each = dims[D_CREDIT], dims[D_SHARED] == 1, dims[D_RESET] == 1
+    S, A = dims[D_S], dims[D_A]
+    T = steps.shape[0]
+    M = (steps.shape[1] - 1) // 2
+    K = which.shape[0]
+    n = M * S * A
+    Q, R = np.empty(n), np.empty(n)
+    dQ, dR = np.empty((n, K)), np.empty((n, K))
+    x = np.empty(A)
+    dx = np.empty((A, K))
+    d_delta = np.empty(K)
+    keep_logp = logp_out.shape[0] == T
+    for k in range(K):
+        grad_out[k] = 0.0
+    log_part, product = 0.0, 1.0
+    for t in range(T):
+        if t == 0 or (reset_each and (steps[t, 0] & FIRST) != 0):
+            Q[:] = hp[HP_Q0]
+            R[:] = hp[HP_R0]
+            for e in range(n):
+                for k in range(K):
+                    dQ[e, k] = units[HP_Q0, k]
+                    dR[e, k] = units[HP_R0, k]
+        step_lp = 0.0
+        for i in range(M):
+            if steps[t, 1 + i] < 0:
+                continue
+            a = steps[t, 1 + M + i]
+            nA = dims[D_NACT + i]
+            lo, hi = _active_range(M, i, shared)
+            if nA == 2 and hi - lo == 1:
+                row = steps[t, 1 + i]
+                o = 1 - a
+                x_o = (Q[row + o] - Q[row + a]) * itau
+                if x_o < X_BIG:
+                    shift = 0.0
+                    e_o = np.exp(x_o)
+                    s = 1.0 + e_o
+                    product *= s
+                    p = e_o / s
+                else:
+                    shift = x_o
+                    s = 1.0 + np.exp(-x_o)
+                    log_part += x_o + np.log1p(np.exp(-x_o))
+                    p = 1.0 / s
+                for k in range(K):
+                    grad_out[k] -= p * ((dQ[row + o, k] - dQ[row + a, k]) - x_o * d_tau[k]) * itau
+            else:
+                top = _offsets(Q, steps, t, lo, hi, M, a, nA, itau, x)
+                for b in range(nA):
+                    for k in range(K):
+                        dx[b, k] = 0.0
+                for j in range(lo, hi):
+                    row = steps[t, 1 + j]
+                    if row >= 0:
+                        for b in range(nA):
+                            for k in range(K):
+                                dx[b, k] += dQ[row + b, k] - dQ[row + a, k]
+                shift = top if top >= X_BIG else 0.0
+                s = _sum_exp(x, a, nA, shift)
+                for b in range(nA):
+                    if b != a:
+                        p = np.exp(x[b] - shift) / s
+                        for k in range(K):
+                            grad_out[k] -= p * (dx[b, k] - x[b] * d_tau[k]) * itau
+                if shift == 0.0:
+                    product *= s
+                else:
+                    log_part += top + np.log(s)
+            if keep_logp:
+                step_lp -= shift + np.log(s)
+            if product > PRODUCT_MAX:
+                log_part += np.log(product)
+                product = 1.0
+            if shared:
+                break
+        if keep_logp:
+            logp_out[t] = step_lp
+        G = rewards[t, 0]
+        delta = G
+        for k in range(K):
+            d_delta[k] = 0.0
+        if credit == CREDIT_FIXED:
+            for i in range(M):
+                row = steps[t, 1 + i]
+                if row >= 0:
+                    e = row + steps[t, 1 + M + i]
+                    delta -= R[e]
+                    for k in range(K):
+                        d_delta[k] -= dR[e, k]
+        for i in range(M):
+            row = steps[t, 1 + i]
+            if row < 0:
+                continue
+            e = row + steps[t, 1 + M + i]
+            if credit == CREDIT_FIXED:
+                for k in range(K):
+                    dR[e, k] += d_beta[k] * delta + beta * d_delta[k]
+                R[e] += beta * delta
+            else:
+                target = G if credit == CREDIT_NOISE else rewards[t, 1 + i]
+                for k in range(K):
+                    dR[e, k] = d_beta[k] * (target - R[e]) + (1.0 - beta) * dR[e, k]
+                R[e] += beta * (target - R[e])
+            for k in range(K):
+                dQ[e, k] += d_alpha[k] * (R[e] - Q[e]) + alpha * (dR[e, k] - dQ[e, k])
+            Q[e] += alpha * (R[e] - Q[e])
+    return -(log_part + np.log(product))
+
+
+@njit(cache=True, nogil=True)
+def myopic_loglik_batch(thetas, layout, base, dims, steps, rewards):
+    """:func:`myopic_loglik` at each row of ``thetas``."""
+    out = np.empty(thetas.shape[0])
+    for r in range(thetas.shape[0]):
+        out[r] = myopic_loglik(thetas[r], layout, base, dims, steps, rewards)
+    return out

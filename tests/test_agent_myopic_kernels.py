@@ -1,0 +1,112 @@
+"""The specialised myopic (gamma = 0) kernels against the generic kernel and the reference."""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from test_agent_kernels_vs_reference import random_log
+
+from modfit.agent.agent import table_shape
+from modfit.agent.config import AgentConfig
+from modfit.agent.spec import ModuleSpec
+from modfit.kernels import agent_grad, agent_myopic
+from modfit.kernels.reference.agent import NUMBERS, reference_loglik
+from modfit.kernels.reference.agent_grad import reference_loglik_grad
+
+ORDER = {name: j for j, name in enumerate(NUMBERS)}
+HP_ORDER = ["alpha", "beta", "tau", "sigma_obs2", "q", "p0", "q0", "r0", "gamma"]
+LAYOUT = np.array([ORDER[n] for n in HP_ORDER], dtype=np.int64)
+
+MODULE_SETS = {
+    "bandit": ([ModuleSpec("choice", 1, 2)], True),
+    "hands": ([ModuleSpec("left", 1, 2), ModuleSpec("right", 1, 2)], False),
+    "joint": ([ModuleSpec("joint", 1, 4)], True),
+    "shared-three": ([ModuleSpec("a", 3, 3), ModuleSpec("b", 2, 3), ModuleSpec("c", 2, 3)], True),
+    "separate-mixed": ([ModuleSpec("a", 3, 2), ModuleSpec("b", 4, 3)], False),
+}
+
+
+def packed(cfg, modules, shared, d):
+    M, S, A = table_shape(modules)
+    steps, rewards = agent_grad.pack_steps(d, S, A)
+    theta = np.array([float(np.ravel(getattr(cfg, n))[0]) for n in NUMBERS])
+    dims = agent_grad.make_dims(cfg.credit_code, shared, True, cfg.reset_each_episode, S, A,
+                                [m.n_actions for m in modules])
+    return theta, dims, steps, rewards
+
+
+configs = st.builds(
+    AgentConfig,
+    alpha=st.floats(0.0, 1.0),
+    beta=st.floats(0.0, 1.0),
+    tau=st.sampled_from([0.02, 0.05, 0.3, 1.0, 4.0]),
+    gamma=st.just(0.0),
+    credit=st.sampled_from(["fixed", "noise", "oracle"]),
+    q0=st.floats(-1, 1),
+    r0=st.floats(-1, 1),
+    reset_each_episode=st.booleans(),
+)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    cfg=configs,
+    case=st.sampled_from(sorted(MODULE_SETS)),
+    seed=st.integers(0, 2**31),
+    wrt=st.lists(st.sampled_from(["alpha", "beta", "tau", "q0", "r0", "gamma", "p0"]),
+                 min_size=1, max_size=4, unique=True),
+)
+def test_myopic_kernels_equal_the_generic_kernel_and_the_reference(cfg, case, seed, wrt):
+    modules, shared = MODULE_SETS[case]
+    d = random_log(np.random.default_rng(seed), modules, shared, T=80)
+    theta, dims, steps, rewards = packed(cfg, modules, shared, d)
+    which = np.array([ORDER[n] for n in wrt], dtype=np.int64)
+    T, K = d.n_steps, len(wrt)
+    g_gen, g_my = np.empty(K), np.empty(K)
+    lp_gen, lp_my = np.empty(T), np.empty(T)
+    ll_gen = agent_grad.replay_loglik_grad(theta, which, LAYOUT, theta, dims, steps, rewards,
+                                           lp_gen, g_gen)
+    ll_my = agent_myopic.myopic_loglik_grad(theta, which, LAYOUT, theta, dims, steps, rewards,
+                                            lp_my, g_my)
+    value = agent_myopic.myopic_loglik(theta, LAYOUT, theta, dims, steps, rewards)
+    sizes = ([m.n_states for m in modules], [m.n_actions for m in modules])
+    ref = reference_loglik(cfg, *sizes, shared, d)
+    tol = 1e-10 * max(1.0, abs(ref))
+    assert abs(ll_gen - ref) <= tol and abs(ll_my - ref) <= tol and abs(value - ref) <= tol
+    assert value == ll_my
+    np.testing.assert_allclose(lp_my, lp_gen, atol=1e-10)
+    np.testing.assert_allclose(g_my, g_gen, rtol=1e-9, atol=1e-9)
+    _, g_ref = reference_loglik_grad(cfg, *sizes, shared, d, wrt)
+    np.testing.assert_allclose(g_my, g_ref, rtol=1e-8, atol=1e-8)
+
+
+def test_batch_equals_one_at_a_time():
+    modules, shared = MODULE_SETS["hands"]
+    d = random_log(np.random.default_rng(1), modules, shared)
+    theta, dims, steps, rewards = packed(AgentConfig(gamma=0.0), modules, shared, d)
+    thetas = np.repeat(theta[None, :], 3, axis=0)
+    thetas[:, ORDER["alpha"]] = [0.1, 0.5, 0.9]
+    batch = agent_myopic.myopic_loglik_batch(thetas, LAYOUT, theta, dims, steps, rewards)
+    one = [agent_myopic.myopic_loglik(t, LAYOUT, theta, dims, steps, rewards) for t in thetas]
+    np.testing.assert_array_equal(batch, one)
+
+
+@pytest.mark.parametrize("case", ["bandit", "hands", "joint", "shared-three"])
+def test_nearly_impossible_choices_stay_finite(case):
+    """Probabilities far below 1e-300: the overflow-free branch, against the generic kernel."""
+    modules, shared = MODULE_SETS[case]
+    d = random_log(np.random.default_rng(2), modules, shared, T=200)
+    d.reward[:] = 50.0 * np.sign(d.reward)
+    d.module_rewards[:] = d.reward[:, None]
+    cfg = AgentConfig(alpha=0.9, beta=1.0, tau=0.001, gamma=0.0, credit="oracle")
+    theta, dims, steps, rewards = packed(cfg, modules, shared, d)
+    which = np.array([ORDER["alpha"], ORDER["tau"]], dtype=np.int64)
+    g_gen, g_my = np.empty(2), np.empty(2)
+    value = agent_myopic.myopic_loglik(theta, LAYOUT, theta, dims, steps, rewards)
+    ll_my = agent_myopic.myopic_loglik_grad(theta, which, LAYOUT, theta, dims, steps, rewards,
+                                            np.empty(0), g_my)
+    ll_gen = agent_grad.replay_loglik_grad(theta, which, LAYOUT, theta, dims, steps, rewards,
+                                           np.empty(0), g_gen)
+    assert np.isfinite(value) and value < -1e4
+    assert value == pytest.approx(ll_gen, rel=1e-12) and ll_my == value
+    np.testing.assert_allclose(g_my, g_gen, rtol=1e-9)
