@@ -28,9 +28,9 @@ MODULE_SETS = {
 
 def packed(cfg, modules, shared, d):
     M, S, A = table_shape(modules)
-    steps, rewards = agent_grad.pack_steps(d, S, A)
+    steps, rewards, n_rows = agent_grad.pack_steps(d, A)
     theta = np.array([float(np.ravel(getattr(cfg, n))[0]) for n in NUMBERS])
-    dims = agent_grad.make_dims(cfg.credit_code, shared, True, cfg.reset_each_episode, S, A,
+    dims = agent_grad.make_dims(cfg.credit_code, shared, True, cfg.reset_each_episode, n_rows, A,
                                 [m.n_actions for m in modules])
     return theta, dims, steps, rewards
 

@@ -44,10 +44,10 @@ MODEL_TASKS = {
 
 def kernel_grad(cfg, modules, shared, d, wrt):
     M, S, A = table_shape(modules)
-    steps, rewards = agent_grad.pack_steps(d, S, A)
+    steps, rewards, n_rows = agent_grad.pack_steps(d, A)
     theta = np.array([float(np.ravel(getattr(cfg, n))[0]) for n in NUMBERS])
     dims = agent_grad.make_dims(
-        cfg.credit_code, shared, cfg.episode_end == "terminal", cfg.reset_each_episode, S, A,
+        cfg.credit_code, shared, cfg.episode_end == "terminal", cfg.reset_each_episode, n_rows, A,
         [m.n_actions for m in modules],
     )
     which = np.array([ORDER[n] for n in wrt], dtype=np.int64)

@@ -28,8 +28,10 @@ Data layout (shared with :mod:`modfit.kernels.agent_myopic`; built by
 
 - ``steps`` int64 ``[T, 1 + 2M]``: column 0 the step's flags (``FIRST``: the
   episode's first step, ``LAST``: its last); columns ``1..M`` the flat index
-  of the start of module ``i``'s action row ``(i * S + s_i) * A`` (-1 when
-  inactive); columns ``1+M..2M`` the module's action.
+  ``row * A`` of the start of module ``i``'s action row for its state (-1 when
+  inactive); columns ``1+M..2M`` the module's action. Only the ``(module,
+  state)`` rows the data visits get a row (no other entry of a table is ever
+  read), so the tables' size is bounded by the data, not by the state spaces.
 - ``rewards`` float64 ``[T, 1 + M]``: the global reward G, then each module's
   own reward.
 - ``dims`` int64: the model's switches and sizes, indexed by ``D_*``, then each
@@ -64,31 +66,36 @@ GAMMA = N_HP
 N_SETTINGS = N_HP + 1
 
 FIRST, LAST = 1, 2
-D_CREDIT, D_SHARED, D_TERMINAL, D_RESET, D_S, D_A, D_NACT = range(7)
+D_CREDIT, D_SHARED, D_TERMINAL, D_RESET, D_ROWS, D_A, D_NACT = range(7)
 
 
-def pack_steps(d: ReplayData, S: int, A: int) -> tuple[np.ndarray, np.ndarray]:
-    """One subject's :class:`ReplayData` as the ``steps`` and ``rewards`` arrays above."""
+def pack_steps(d: ReplayData, A: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """One subject's :class:`ReplayData` as ``steps`` and ``rewards`` (above) and the row count.
+
+    ``A`` is the largest action count (the length of a table row).
+    """
     T, M = d.active.shape
     starts = d.episode_starts()
     ends = np.ones(T, dtype=bool)
     ends[:-1] = starts[1:]
     steps = np.empty((T, 1 + 2 * M), dtype=np.int64)
     steps[:, 0] = np.where(starts, FIRST, 0) | np.where(ends, LAST, 0)
-    module = np.arange(M)[None, :]
-    row = (module * S + np.maximum(d.states, 0)) * A
-    steps[:, 1 : 1 + M] = np.where(d.active, row, -1)
+    key = np.where(d.active, np.maximum(d.states, 0) * M + np.arange(M)[None, :], -1)
+    visited, row = np.unique(key[d.active], return_inverse=True)
+    rows = np.full((T, M), -1, dtype=np.int64)
+    rows[d.active] = row.reshape(-1) * A
+    steps[:, 1 : 1 + M] = rows
     steps[:, 1 + M :] = np.where(d.active, d.actions, -1)
     rewards = np.empty((T, 1 + M))
     rewards[:, 0] = d.reward
     rewards[:, 1:] = d.module_rewards
-    return steps, rewards
+    return steps, rewards, max(1, visited.shape[0])
 
 
-def make_dims(credit: int, shared: bool, terminal: bool, reset_each: bool, S: int, A: int,
+def make_dims(credit: int, shared: bool, terminal: bool, reset_each: bool, n_rows: int, A: int,
               n_actions: np.ndarray) -> np.ndarray:
     """The ``dims`` array of the kernels."""
-    head = [credit, int(shared), int(terminal), int(reset_each), S, A]
+    head = [credit, int(shared), int(terminal), int(reset_each), n_rows, A]
     return np.array(head + [int(n) for n in n_actions], dtype=np.int64)
 
 
@@ -128,11 +135,11 @@ def replay_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_ou
     d_sigma2, d_qn, d_gam = units[HP_SIGMA_OBS2], units[HP_Q], units[GAMMA]
     credit, shared = dims[D_CREDIT], dims[D_SHARED] == 1
     terminal, reset_each = dims[D_TERMINAL] == 1, dims[D_RESET] == 1
-    S, A = dims[D_S], dims[D_A]
+    A = dims[D_A]
     T = steps.shape[0]
     M = (steps.shape[1] - 1) // 2
     K = which.shape[0]
-    n = M * S * A
+    n = dims[D_ROWS] * A
     Q, R, P = np.empty(n), np.empty(n), np.empty(n)
     dQ, dR, dP = np.empty((n, K)), np.empty((n, K)), np.empty((n, K))
     pend = np.full(M, -1, dtype=np.int64)
@@ -275,3 +282,16 @@ def replay_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_ou
             else:
                 pend[i] = e
     return total
+
+
+@njit(cache=True, nogil=True)
+def replay_loglik_rows(thetas, layout, base, dims, steps, rewards):
+    """The log-likelihood alone (no parameter carried) at each row of ``thetas``."""
+    none = np.empty(0, dtype=np.int64)
+    no_logp, no_grad = np.empty(0), np.empty(0)
+    out = np.empty(thetas.shape[0])
+    for r in range(thetas.shape[0]):
+        out[r] = replay_loglik_grad(
+            thetas[r], none, layout, base, dims, steps, rewards, no_logp, no_grad
+        )
+    return out

@@ -31,7 +31,7 @@ from modfit.kernels.agent_grad import (
     D_CREDIT,
     D_NACT,
     D_RESET,
-    D_S,
+    D_ROWS,
     D_SHARED,
     FIRST,
     settings_from,
@@ -88,10 +88,10 @@ def myopic_loglik(theta, layout, base, dims, steps, rewards):
     hp = settings_from(theta, layout, base)
     alpha, beta, itau = hp[HP_ALPHA], hp[HP_BETA], 1.0 / hp[HP_TAU]
     credit, shared, reset_each = dims[D_CREDIT], dims[D_SHARED] == 1, dims[D_RESET] == 1
-    S, A = dims[D_S], dims[D_A]
+    A = dims[D_A]
     T = steps.shape[0]
     M = (steps.shape[1] - 1) // 2
-    Q, R = np.empty(M * S * A), np.empty(M * S * A)
+    Q, R = np.empty(dims[D_ROWS] * A), np.empty(dims[D_ROWS] * A)
     x = np.empty(A)
     log_part, product = 0.0, 1.0
     for t in range(T):
@@ -152,11 +152,11 @@ def myopic_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_ou
     units = unit_rows(which, layout)
     d_alpha, d_beta, d_tau = units[HP_ALPHA], units[HP_BETA], units[HP_TAU]
     credit, shared, reset_each = dims[D_CREDIT], dims[D_SHARED] == 1, dims[D_RESET] == 1
-    S, A = dims[D_S], dims[D_A]
+    A = dims[D_A]
     T = steps.shape[0]
     M = (steps.shape[1] - 1) // 2
     K = which.shape[0]
-    n = M * S * A
+    n = dims[D_ROWS] * A
     Q, R = np.empty(n), np.empty(n)
     dQ, dR = np.empty((n, K)), np.empty((n, K))
     x = np.empty(A)

@@ -240,7 +240,7 @@ class AgentModel:
         n_actions = np.array([m.n_actions for m in modules], dtype=np.int64)
         rule = self.episode_end_for(log, subject)
         cfg = self.config()
-        steps, rewards = agent_grad.pack_steps(replay, S, A)
+        steps, rewards, n_rows = agent_grad.pack_steps(replay, A)
         return AgentData(
             replay=replay,
             n_actions=n_actions,
@@ -251,7 +251,7 @@ class AgentModel:
             subject=subject,
             episode_end=rule,
             dims=agent_grad.make_dims(
-                cfg.credit_code, shared, rule == "terminal", cfg.reset_each_episode, S, A,
+                cfg.credit_code, shared, rule == "terminal", cfg.reset_each_episode, n_rows, A,
                 n_actions,
             ),
             steps=steps,
@@ -293,7 +293,9 @@ class AgentModel:
         reset_each = base_cfg.reset_each_episode
         layout, base = self.settings_layout()
         no_logp = np.empty(0)
-        # gamma = 0 and a credit rule without variances: the specialised kernels
+        # every rule but kalman: agent_grad's kernels; with gamma = 0 and no
+        # variances, the specialised ones of agent_myopic
+        exact = self.credit != "kalman"
         myopic_rule = self.credit in ("fixed", "noise", "oracle")
 
         theta_cols = np.flatnonzero(hp_cols >= 0)
@@ -311,6 +313,11 @@ class AgentModel:
                 return agent_myopic.myopic_loglik(
                     theta, layout, base, data.dims, data.steps, data.rewards
                 )
+            if exact:
+                return agent_grad.replay_loglik_rows(
+                    np.asarray(theta, dtype=np.float64)[None, :], layout, base, data.dims,
+                    data.steps, data.rewards,
+                )[0]
             d = data.replay
             hp = base_hp.copy()
             hp[hp_targets] = theta[theta_cols]
@@ -322,11 +329,14 @@ class AgentModel:
             )
 
         def loglik_batch(thetas: np.ndarray, data: AgentData) -> np.ndarray:
-            thetas = np.atleast_2d(thetas)
+            thetas = np.ascontiguousarray(np.atleast_2d(thetas), dtype=np.float64)
             if myopic_rule and (thetas[:, gamma_col] == 0.0).all():
                 return agent_myopic.myopic_loglik_batch(
-                    np.ascontiguousarray(thetas, dtype=np.float64), layout, base, data.dims,
-                    data.steps, data.rewards,
+                    thetas, layout, base, data.dims, data.steps, data.rewards
+                )
+            if exact:
+                return agent_grad.replay_loglik_rows(
+                    thetas, layout, base, data.dims, data.steps, data.rewards
                 )
             d = data.replay
             HP, GAM = pack(thetas, d.n_modules)
