@@ -82,9 +82,22 @@ def _active_range(M, i, shared):
     return i, i + 1
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _two_choice_modules(dims, M, shared):
+    """Every softmax is one module's over two actions (the bandit and bimanual case)."""
+    if shared and M > 1:
+        return False
+    for i in range(M):
+        if dims[D_NACT + i] != 2:
+            return False
+    return True
+
+
 @njit(cache=True, nogil=True)
 def myopic_loglik(theta, layout, base, dims, steps, rewards):
     """Log-likelihood of a myopic learner's actions (see the module docstring)."""
+    if _two_choice_modules(dims, (steps.shape[1] - 1) // 2, dims[D_SHARED] == 1):
+        return _two_choice_loglik(theta, layout, base, dims, steps, rewards)
     hp = settings_from(theta, layout, base)
     alpha, beta, itau = hp[HP_ALPHA], hp[HP_BETA], 1.0 / hp[HP_TAU]
     credit, shared, reset_each = dims[D_CREDIT], dims[D_SHARED] == 1, dims[D_RESET] == 1
@@ -145,8 +158,60 @@ def myopic_loglik(theta, layout, base, dims, steps, rewards):
 
 
 @njit(cache=True, nogil=True)
+def _two_choice_loglik(theta, layout, base, dims, steps, rewards):
+    """:func:`myopic_loglik` when every softmax is one module's over two actions.
+
+    The same arithmetic, with each module scored and updated in one pass.
+    """
+    hp = settings_from(theta, layout, base)
+    alpha, beta, itau = hp[HP_ALPHA], hp[HP_BETA], 1.0 / hp[HP_TAU]
+    credit, reset_each = dims[D_CREDIT], dims[D_RESET] == 1
+    T = steps.shape[0]
+    M = (steps.shape[1] - 1) // 2
+    Q, R = np.empty(dims[D_ROWS] * 2), np.empty(dims[D_ROWS] * 2)
+    log_part, product = 0.0, 1.0
+    for t in range(T):
+        if t == 0 or (reset_each and (steps[t, 0] & FIRST) != 0):
+            Q[:] = hp[HP_Q0]
+            R[:] = hp[HP_R0]
+        G = rewards[t, 0]
+        delta = G
+        if credit == CREDIT_FIXED:
+            for i in range(M):
+                row = steps[t, 1 + i]
+                if row >= 0:
+                    delta -= R[row + steps[t, 1 + M + i]]
+        for i in range(M):
+            row = steps[t, 1 + i]
+            if row < 0:
+                continue
+            a = steps[t, 1 + M + i]
+            e = row + a
+            x_o = (Q[row + 1 - a] - Q[e]) * itau
+            if x_o < X_BIG:
+                product *= 1.0 + np.exp(x_o)
+            else:
+                log_part += x_o + np.log1p(np.exp(-x_o))
+            if product > PRODUCT_MAX:
+                log_part += np.log(product)
+                product = 1.0
+            if credit == CREDIT_FIXED:
+                R[e] += beta * delta
+            elif credit == CREDIT_NOISE:
+                R[e] += beta * (G - R[e])
+            else:
+                R[e] += beta * (rewards[t, 1 + i] - R[e])
+            Q[e] += alpha * (R[e] - Q[e])
+    return -(log_part + np.log(product))
+
+
+@njit(cache=True, nogil=True)
 def myopic_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_out, grad_out):
     """:func:`myopic_loglik` and its gradient wrt ``theta[which]`` (signature of the generic)."""
+    if _two_choice_modules(dims, (steps.shape[1] - 1) // 2, dims[D_SHARED] == 1):
+        return _two_choice_loglik_grad(
+            theta, which, layout, base, dims, steps, rewards, logp_out, grad_out
+        )
     hp = settings_from(theta, layout, base)
     alpha, beta, itau = hp[HP_ALPHA], hp[HP_BETA], 1.0 / hp[HP_TAU]
     units = unit_rows(which, layout)
@@ -258,6 +323,89 @@ def myopic_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_ou
             for k in range(K):
                 dQ[e, k] += d_alpha[k] * (R[e] - Q[e]) + alpha * (dR[e, k] - dQ[e, k])
             Q[e] += alpha * (R[e] - Q[e])
+    return -(log_part + np.log(product))
+
+
+@njit(cache=True, nogil=True)
+def _two_choice_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_out,
+                            grad_out):
+    """:func:`myopic_loglik_grad` when every softmax is one module's over two actions."""
+    hp = settings_from(theta, layout, base)
+    alpha, beta, itau = hp[HP_ALPHA], hp[HP_BETA], 1.0 / hp[HP_TAU]
+    units = unit_rows(which, layout)
+    d_alpha, d_beta, d_tau = units[HP_ALPHA], units[HP_BETA], units[HP_TAU]
+    credit, reset_each = dims[D_CREDIT], dims[D_RESET] == 1
+    T = steps.shape[0]
+    M = (steps.shape[1] - 1) // 2
+    K = which.shape[0]
+    n = dims[D_ROWS] * 2
+    Q, R = np.empty(n), np.empty(n)
+    dQ, dR = np.empty((n, K)), np.empty((n, K))
+    d_delta = np.empty(K)
+    keep_logp = logp_out.shape[0] == T
+    for k in range(K):
+        grad_out[k] = 0.0
+    log_part, product = 0.0, 1.0
+    for t in range(T):
+        if t == 0 or (reset_each and (steps[t, 0] & FIRST) != 0):
+            Q[:] = hp[HP_Q0]
+            R[:] = hp[HP_R0]
+            for e in range(n):
+                for k in range(K):
+                    dQ[e, k] = units[HP_Q0, k]
+                    dR[e, k] = units[HP_R0, k]
+        G = rewards[t, 0]
+        delta = G
+        if credit == CREDIT_FIXED:
+            for k in range(K):
+                d_delta[k] = 0.0
+            for i in range(M):
+                row = steps[t, 1 + i]
+                if row >= 0:
+                    e = row + steps[t, 1 + M + i]
+                    delta -= R[e]
+                    for k in range(K):
+                        d_delta[k] -= dR[e, k]
+        step_lp = 0.0
+        for i in range(M):
+            row = steps[t, 1 + i]
+            if row < 0:
+                continue
+            a = steps[t, 1 + M + i]
+            e, o = row + a, row + 1 - a
+            x_o = (Q[o] - Q[e]) * itau
+            if x_o < X_BIG:
+                e_o = np.exp(x_o)
+                s = 1.0 + e_o
+                product *= s
+                p = e_o / s
+                step_lp -= np.log(s) if keep_logp else 0.0
+            else:
+                log_part += x_o + np.log1p(np.exp(-x_o))
+                p = 1.0 / (1.0 + np.exp(-x_o))
+                step_lp -= x_o + np.log1p(np.exp(-x_o)) if keep_logp else 0.0
+            if product > PRODUCT_MAX:
+                log_part += np.log(product)
+                product = 1.0
+            # one pass over the parameters: the score's derivative, then the
+            # credit and value updates' (d rhat and dQ at the old tables)
+            fixed = credit == CREDIT_FIXED
+            target = G if credit == CREDIT_NOISE else rewards[t, 1 + i]
+            err = delta if fixed else target - R[e]
+            r_new = R[e] + beta * err
+            q_err = r_new - Q[e]
+            for k in range(K):
+                grad_out[k] -= p * ((dQ[o, k] - dQ[e, k]) - x_o * d_tau[k]) * itau
+                if fixed:
+                    dr = dR[e, k] + d_beta[k] * delta + beta * d_delta[k]
+                else:
+                    dr = d_beta[k] * err + (1.0 - beta) * dR[e, k]
+                dR[e, k] = dr
+                dQ[e, k] += d_alpha[k] * q_err + alpha * (dr - dQ[e, k])
+            R[e] = r_new
+            Q[e] += alpha * q_err
+        if keep_logp:
+            logp_out[t] = step_lp
     return -(log_part + np.log(product))
 
 
