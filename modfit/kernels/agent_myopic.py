@@ -14,11 +14,17 @@ log-probability is ``-log sum_b exp(x_b)`` with ``x_b = (U_b - U_a) / tau``
 (``U`` the summed values, ``a`` the chosen action), one ``exp`` per action
 other than the chosen one and no ``log`` per step: the sums are multiplied
 together and their ``log`` taken when the product grows large and at the end.
-A step whose largest ``x_b`` exceeds ``X_BIG`` (a nearly impossible choice)
-is scored by the shifted, overflow-free form instead.
+A module choosing among more than two actions alone keeps the table
+``E = exp((Q - c_row) / tau)`` (``c_row`` a per-row offset, moved when an
+entry leaves ``exp(+-E_RANGE)``), refreshed with one ``exp`` when a value
+changes, so its sum costs no ``exp`` at all. A step whose largest ``x_b``
+exceeds ``X_BIG`` (a nearly impossible choice) is scored by the shifted,
+overflow-free form instead.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numba import njit
@@ -40,8 +46,14 @@ from modfit.kernels.agent_grad import (
 
 #: Above this offset ``exp`` is not multiplied into the running product.
 X_BIG = 30.0
+#: ``exp(X_BIG)``: a per-step sum above it is folded into the log at once.
+S_BIG = math.exp(X_BIG)
 #: The running product of per-step sums is folded into the log above this.
 PRODUCT_MAX = 1e250
+#: Exponent range of the table ``E = exp((Q - c_row) / tau)``; beyond it the row is rebased.
+E_RANGE = 300.0
+#: Below this the chosen action's table entry is not trusted (the shifted form is used).
+E_TINY = 1e-250
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -75,6 +87,41 @@ def _sum_exp(x, a, nA, shift):
 
 
 @njit(cache=True, nogil=True, inline="always")
+def _reset_table(E, c_row, q0):
+    E[:] = 1.0
+    c_row[:] = q0
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _refresh(E, c_row, Q, row, e, nA, itau):
+    """Keep ``E[e] = exp((Q[e] - c_row[row]) / tau)`` after ``Q[e]`` changed.
+
+    ``c_row`` is indexed by the row's first entry. Out of range, the row is
+    rebased on its largest value (every entry then <= 1).
+    """
+    y = (Q[e] - c_row[row]) * itau
+    # exp unconditionally (a branch around it costs more than the rare rebase)
+    E[e] = np.exp(min(max(y, -E_RANGE), E_RANGE))
+    if abs(y) < E_RANGE:
+        return
+    top = Q[row]
+    for b in range(1, nA):
+        top = max(top, Q[row + b])
+    c_row[row] = top
+    for b in range(nA):
+        E[row + b] = np.exp((Q[row + b] - top) * itau)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _table_sum(E, row, a, nA):
+    """``(sum_b E[row + b], E[row + a])``: one module's softmax from the table."""
+    num = 0.0
+    for b in range(nA):
+        num += E[row + b]
+    return num, E[row + a]
+
+
+@njit(cache=True, nogil=True, inline="always")
 def _active_range(M, i, shared):
     """The modules whose values enter softmax ``i``: all (shared) or module ``i`` alone."""
     if shared:
@@ -105,31 +152,38 @@ def myopic_loglik(theta, layout, base, dims, steps, rewards):
     T = steps.shape[0]
     M = (steps.shape[1] - 1) // 2
     Q, R = np.empty(dims[D_ROWS] * A), np.empty(dims[D_ROWS] * A)
+    E, c_row = np.empty(dims[D_ROWS] * A), np.empty(dims[D_ROWS] * A)
+    tables = not (shared and M > 1)
     x = np.empty(A)
     log_part, product = 0.0, 1.0
     for t in range(T):
         if t == 0 or (reset_each and (steps[t, 0] & FIRST) != 0):
             Q[:] = hp[HP_Q0]
             R[:] = hp[HP_R0]
+            _reset_table(E, c_row, hp[HP_Q0])
         for i in range(M):
             if steps[t, 1 + i] < 0:
                 continue
             a = steps[t, 1 + M + i]
             nA = dims[D_NACT + i]
             lo, hi = _active_range(M, i, shared)
+            row = steps[t, 1 + i]
             if nA == 2 and hi - lo == 1:
-                row = steps[t, 1 + i]
                 top = (Q[row + 1 - a] - Q[row + a]) * itau
                 if top < X_BIG:
                     product *= 1.0 + np.exp(top)
                 else:
                     log_part += top + np.log1p(np.exp(-top))
             else:
-                top = _offsets(Q, steps, t, lo, hi, M, a, nA, itau, x)
-                if top < X_BIG:
-                    product *= _sum_exp(x, a, nA, 0.0)
+                num, e_a = _table_sum(E, row, a, nA)
+                if tables and e_a > E_TINY and num < S_BIG * e_a:
+                    product *= num / e_a
                 else:
-                    log_part += top + np.log(_sum_exp(x, a, nA, top))
+                    top = _offsets(Q, steps, t, lo, hi, M, a, nA, itau, x)
+                    if top < X_BIG:
+                        product *= _sum_exp(x, a, nA, 0.0)
+                    else:
+                        log_part += top + np.log(_sum_exp(x, a, nA, top))
             if product > PRODUCT_MAX:
                 log_part += np.log(product)
                 product = 1.0
@@ -154,6 +208,8 @@ def myopic_loglik(theta, layout, base, dims, steps, rewards):
             else:
                 R[e] += beta * (rewards[t, 1 + i] - R[e])
             Q[e] += alpha * (R[e] - Q[e])
+            if tables:
+                _refresh(E, c_row, Q, row, e, dims[D_NACT + i], itau)
     return -(log_part + np.log(product))
 
 
@@ -224,6 +280,8 @@ def myopic_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_ou
     n = dims[D_ROWS] * A
     Q, R = np.empty(n), np.empty(n)
     dQ, dR = np.empty((n, K)), np.empty((n, K))
+    E, c_row = np.empty(n), np.empty(n)
+    tables = not (shared and M > 1)
     x = np.empty(A)
     dx = np.empty((A, K))
     d_delta = np.empty(K)
@@ -235,6 +293,7 @@ def myopic_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_ou
         if t == 0 or (reset_each and (steps[t, 0] & FIRST) != 0):
             Q[:] = hp[HP_Q0]
             R[:] = hp[HP_R0]
+            _reset_table(E, c_row, hp[HP_Q0])
             for e in range(n):
                 for k in range(K):
                     dQ[e, k] = units[HP_Q0, k]
@@ -274,17 +333,29 @@ def myopic_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_ou
                         for b in range(nA):
                             for k in range(K):
                                 dx[b, k] += dQ[row + b, k] - dQ[row + a, k]
-                shift = top if top >= X_BIG else 0.0
-                s = _sum_exp(x, a, nA, shift)
-                for b in range(nA):
-                    if b != a:
-                        p = np.exp(x[b] - shift) / s
-                        for k in range(K):
-                            grad_out[k] -= p * (dx[b, k] - x[b] * d_tau[k]) * itau
-                if shift == 0.0:
+                row = steps[t, 1 + i]
+                num, e_a = _table_sum(E, row, a, nA)
+                if tables and e_a > E_TINY and num < S_BIG * e_a:
+                    shift = 0.0
+                    s = num / e_a
                     product *= s
+                    for b in range(nA):
+                        if b != a:
+                            p = E[row + b] / num
+                            for k in range(K):
+                                grad_out[k] -= p * (dx[b, k] - x[b] * d_tau[k]) * itau
                 else:
-                    log_part += top + np.log(s)
+                    shift = top if top >= X_BIG else 0.0
+                    s = _sum_exp(x, a, nA, shift)
+                    for b in range(nA):
+                        if b != a:
+                            p = np.exp(x[b] - shift) / s
+                            for k in range(K):
+                                grad_out[k] -= p * (dx[b, k] - x[b] * d_tau[k]) * itau
+                    if shift == 0.0:
+                        product *= s
+                    else:
+                        log_part += top + np.log(s)
             if keep_logp:
                 step_lp -= shift + np.log(s)
             if product > PRODUCT_MAX:
@@ -323,6 +394,8 @@ def myopic_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_ou
             for k in range(K):
                 dQ[e, k] += d_alpha[k] * (R[e] - Q[e]) + alpha * (dR[e, k] - dQ[e, k])
             Q[e] += alpha * (R[e] - Q[e])
+            if tables:
+                _refresh(E, c_row, Q, row, e, dims[D_NACT + i], itau)
     return -(log_part + np.log(product))
 
 
