@@ -184,6 +184,17 @@ def test_free_params_view_gives_the_gradient_of_its_free_values():
     assert_close_to_differences(g, fd)
 
 
+@pytest.mark.parametrize("name", ["modular", "bandit"])
+def test_a_position_outside_theta_is_refused(name):
+    model = AGENT_MODELS[name]
+    log = model_log(name)
+    spec = model.spec(log.meta)
+    data = model.prepare(log, log.subjects[0])
+    bad = np.array([0, len(spec.names)], dtype=np.int64)
+    with pytest.raises(ValueError, match="outside the parameter vector"):
+        spec.loglik_grad(spec.defaults, data, bad)
+
+
 def test_kalman_model_declares_no_exact_gradient():
     model = AgentModel("kalman-test", "full Kalman credit", credit="kalman",
                        default_free=("alpha", "tau"))

@@ -109,11 +109,13 @@ def settings_from(theta, layout, base):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def unit_rows(which, layout):
+def unit_rows(which, layout, n_params):
     """``units[j, k] = 1`` when requested parameter ``k`` is setting ``j`` (forward-mode seeds)."""
     K = which.shape[0]
     units = np.zeros((N_SETTINGS, K))
     for k in range(K):
+        if which[k] < 0 or which[k] >= n_params:
+            raise ValueError("loglik_grad: a position in `which` is outside the parameter vector")
         for j in range(N_SETTINGS):
             if layout[j] >= 0 and layout[j] == which[k]:
                 units[j, k] = 1.0
@@ -130,7 +132,7 @@ def replay_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_ou
     hp = settings_from(theta, layout, base)
     alpha, beta, tau = hp[HP_ALPHA], hp[HP_BETA], hp[HP_TAU]
     sigma2, qn, gam = hp[HP_SIGMA_OBS2], hp[HP_Q], hp[GAMMA]
-    units = unit_rows(which, layout)
+    units = unit_rows(which, layout, theta.shape[0])
     d_alpha, d_beta, d_tau = units[HP_ALPHA], units[HP_BETA], units[HP_TAU]
     d_sigma2, d_qn, d_gam = units[HP_SIGMA_OBS2], units[HP_Q], units[GAMMA]
     credit, shared = dims[D_CREDIT], dims[D_SHARED] == 1

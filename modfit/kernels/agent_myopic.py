@@ -270,7 +270,7 @@ def myopic_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_ou
         )
     hp = settings_from(theta, layout, base)
     alpha, beta, itau = hp[HP_ALPHA], hp[HP_BETA], 1.0 / hp[HP_TAU]
-    units = unit_rows(which, layout)
+    units = unit_rows(which, layout, theta.shape[0])
     d_alpha, d_beta, d_tau = units[HP_ALPHA], units[HP_BETA], units[HP_TAU]
     credit, shared, reset_each = dims[D_CREDIT], dims[D_SHARED] == 1, dims[D_RESET] == 1
     A = dims[D_A]
@@ -405,7 +405,7 @@ def _two_choice_loglik_grad(theta, which, layout, base, dims, steps, rewards, lo
     """:func:`myopic_loglik_grad` when every softmax is one module's over two actions."""
     hp = settings_from(theta, layout, base)
     alpha, beta, itau = hp[HP_ALPHA], hp[HP_BETA], 1.0 / hp[HP_TAU]
-    units = unit_rows(which, layout)
+    units = unit_rows(which, layout, theta.shape[0])
     d_alpha, d_beta, d_tau = units[HP_ALPHA], units[HP_BETA], units[HP_TAU]
     credit, reset_each = dims[D_CREDIT], dims[D_RESET] == 1
     T = steps.shape[0]
