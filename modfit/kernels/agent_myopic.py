@@ -16,8 +16,9 @@ other than the chosen one and no ``log`` per step: the sums are multiplied
 together and their ``log`` taken when the product grows large and at the end.
 A module choosing among more than two actions alone keeps the table
 ``E = exp((Q - c_row) / tau)`` (``c_row`` a per-row offset, moved when an
-entry leaves ``exp(+-E_RANGE)``), refreshed with one ``exp`` when a value
-changes, so its sum costs no ``exp`` at all. A step whose largest ``x_b``
+entry leaves ``exp(+-E_RANGE)``; until then the row is scored the shifted
+way), refreshed with one ``exp`` when a value changes, so its sum costs no
+``exp`` at all. A step whose largest ``x_b``
 exceeds ``X_BIG`` (a nearly impossible choice) is scored by the shifted,
 overflow-free form instead.
 """
@@ -87,29 +88,36 @@ def _sum_exp(x, a, nA, shift):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _reset_table(E, c_row, q0):
+def _reset_table(E, c_row, stale, q0):
     E[:] = 1.0
     c_row[:] = q0
+    stale[:] = False
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _refresh(E, c_row, Q, row, e, nA, itau):
+def _refresh(E, c_row, stale, Q, row, e, itau):
     """Keep ``E[e] = exp((Q[e] - c_row[row]) / tau)`` after ``Q[e]`` changed.
 
-    ``c_row`` is indexed by the row's first entry. Out of range, the row is
-    rebased on its largest value (every entry then <= 1).
+    ``c_row`` and ``stale`` are indexed by the row's first entry. Out of range,
+    the row is marked stale: it is scored the shifted way and rebased
+    (:func:`_rebase`) the next time it is scored.
     """
     y = (Q[e] - c_row[row]) * itau
-    # exp unconditionally (a branch around it costs more than the rare rebase)
     E[e] = np.exp(min(max(y, -E_RANGE), E_RANGE))
-    if abs(y) < E_RANGE:
-        return
+    if abs(y) >= E_RANGE:
+        stale[row] = True
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _rebase(E, c_row, stale, Q, row, nA, itau):
+    """Offset the row by its largest value (every entry then <= 1)."""
     top = Q[row]
     for b in range(1, nA):
         top = max(top, Q[row + b])
     c_row[row] = top
     for b in range(nA):
         E[row + b] = np.exp((Q[row + b] - top) * itau)
+    stale[row] = False
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -153,6 +161,7 @@ def myopic_loglik(theta, layout, base, dims, steps, rewards):
     M = (steps.shape[1] - 1) // 2
     Q, R = np.empty(dims[D_ROWS] * A), np.empty(dims[D_ROWS] * A)
     E, c_row = np.empty(dims[D_ROWS] * A), np.empty(dims[D_ROWS] * A)
+    stale = np.empty(dims[D_ROWS] * A, dtype=np.bool_)
     tables = not (shared and M > 1)
     x = np.empty(A)
     log_part, product = 0.0, 1.0
@@ -160,7 +169,7 @@ def myopic_loglik(theta, layout, base, dims, steps, rewards):
         if t == 0 or (reset_each and (steps[t, 0] & FIRST) != 0):
             Q[:] = hp[HP_Q0]
             R[:] = hp[HP_R0]
-            _reset_table(E, c_row, hp[HP_Q0])
+            _reset_table(E, c_row, stale, hp[HP_Q0])
         for i in range(M):
             if steps[t, 1 + i] < 0:
                 continue
@@ -176,7 +185,7 @@ def myopic_loglik(theta, layout, base, dims, steps, rewards):
                     log_part += top + np.log1p(np.exp(-top))
             else:
                 num, e_a = _table_sum(E, row, a, nA)
-                if tables and e_a > E_TINY and num < S_BIG * e_a:
+                if tables and not stale[row] and e_a > E_TINY and num < S_BIG * e_a:
                     product *= num / e_a
                 else:
                     top = _offsets(Q, steps, t, lo, hi, M, a, nA, itau, x)
@@ -184,6 +193,8 @@ def myopic_loglik(theta, layout, base, dims, steps, rewards):
                         product *= _sum_exp(x, a, nA, 0.0)
                     else:
                         log_part += top + np.log(_sum_exp(x, a, nA, top))
+                    if tables and stale[row]:
+                        _rebase(E, c_row, stale, Q, row, nA, itau)
             if product > PRODUCT_MAX:
                 log_part += np.log(product)
                 product = 1.0
@@ -209,7 +220,7 @@ def myopic_loglik(theta, layout, base, dims, steps, rewards):
                 R[e] += beta * (rewards[t, 1 + i] - R[e])
             Q[e] += alpha * (R[e] - Q[e])
             if tables:
-                _refresh(E, c_row, Q, row, e, dims[D_NACT + i], itau)
+                _refresh(E, c_row, stale, Q, row, e, itau)
     return -(log_part + np.log(product))
 
 
@@ -281,6 +292,7 @@ def myopic_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_ou
     Q, R = np.empty(n), np.empty(n)
     dQ, dR = np.empty((n, K)), np.empty((n, K))
     E, c_row = np.empty(n), np.empty(n)
+    stale = np.empty(n, dtype=np.bool_)
     tables = not (shared and M > 1)
     x = np.empty(A)
     dx = np.empty((A, K))
@@ -293,7 +305,7 @@ def myopic_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_ou
         if t == 0 or (reset_each and (steps[t, 0] & FIRST) != 0):
             Q[:] = hp[HP_Q0]
             R[:] = hp[HP_R0]
-            _reset_table(E, c_row, hp[HP_Q0])
+            _reset_table(E, c_row, stale, hp[HP_Q0])
             for e in range(n):
                 for k in range(K):
                     dQ[e, k] = units[HP_Q0, k]
@@ -323,28 +335,31 @@ def myopic_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_ou
                 for k in range(K):
                     grad_out[k] -= p * ((dQ[row + o, k] - dQ[row + a, k]) - x_o * d_tau[k]) * itau
             else:
-                top = _offsets(Q, steps, t, lo, hi, M, a, nA, itau, x)
-                for b in range(nA):
-                    for k in range(K):
-                        dx[b, k] = 0.0
-                for j in range(lo, hi):
-                    row = steps[t, 1 + j]
-                    if row >= 0:
-                        for b in range(nA):
-                            for k in range(K):
-                                dx[b, k] += dQ[row + b, k] - dQ[row + a, k]
                 row = steps[t, 1 + i]
                 num, e_a = _table_sum(E, row, a, nA)
-                if tables and e_a > E_TINY and num < S_BIG * e_a:
+                if tables and not stale[row] and e_a > E_TINY and num < S_BIG * e_a:
+                    # one module's softmax from the table (the chosen action's term is 0)
                     shift = 0.0
                     s = num / e_a
                     product *= s
+                    q_a = Q[row + a]
                     for b in range(nA):
-                        if b != a:
-                            p = E[row + b] / num
-                            for k in range(K):
-                                grad_out[k] -= p * (dx[b, k] - x[b] * d_tau[k]) * itau
+                        p = E[row + b] / num
+                        x_b = (Q[row + b] - q_a) * itau
+                        for k in range(K):
+                            d_x = dQ[row + b, k] - dQ[row + a, k]
+                            grad_out[k] -= p * (d_x - x_b * d_tau[k]) * itau
                 else:
+                    top = _offsets(Q, steps, t, lo, hi, M, a, nA, itau, x)
+                    for b in range(nA):
+                        for k in range(K):
+                            dx[b, k] = 0.0
+                    for j in range(lo, hi):
+                        row_j = steps[t, 1 + j]
+                        if row_j >= 0:
+                            for b in range(nA):
+                                for k in range(K):
+                                    dx[b, k] += dQ[row_j + b, k] - dQ[row_j + a, k]
                     shift = top if top >= X_BIG else 0.0
                     s = _sum_exp(x, a, nA, shift)
                     for b in range(nA):
@@ -356,6 +371,8 @@ def myopic_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_ou
                         product *= s
                     else:
                         log_part += top + np.log(s)
+                    if tables and stale[row]:
+                        _rebase(E, c_row, stale, Q, row, nA, itau)
             if keep_logp:
                 step_lp -= shift + np.log(s)
             if product > PRODUCT_MAX:
@@ -395,7 +412,7 @@ def myopic_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_ou
                 dQ[e, k] += d_alpha[k] * (R[e] - Q[e]) + alpha * (dR[e, k] - dQ[e, k])
             Q[e] += alpha * (R[e] - Q[e])
             if tables:
-                _refresh(E, c_row, Q, row, e, dims[D_NACT + i], itau)
+                _refresh(E, c_row, stale, Q, row, e, itau)
     return -(log_part + np.log(product))
 
 
