@@ -49,7 +49,9 @@ class AgentConfig:
         ``"terminal"``: at an episode's last step each active module's SARSA
         target has no bootstrap term; ``"truncate"``: the last transition is
         completed the next time the module is active, bootstrapping on the
-        state and action it then has (modfit default ``"terminal"``).
+        state and action it then has (modfit default ``"terminal"``). A
+        simulated log records the rule; its likelihood replays it
+        (:meth:`modfit.models.agent_models.AgentModel.episode_end_for`).
     reset_each_episode : bool
         Reset Q, reward estimates and variances at every episode (a bandit
         block design); default False (the chapter's agent keeps learning).

@@ -143,7 +143,9 @@ class AgentModel:
     default_free : tuple of str
         Parameters fitted unless ``--free`` says otherwise.
     settings : dict
-        Agent settings the model fixes (e.g. ``beta=1`` for a delta rule).
+        Agent settings the model fixes (e.g. ``beta=1`` for a delta rule). An
+        ``episode_end`` here makes the model refuse logs recorded with another
+        rule; without it the model replays the log's rule.
     adapter : callable
         Builds the adapter between the log's modules and the agent's.
     tasks : tuple of str or None
