@@ -21,6 +21,10 @@ way), refreshed with one ``exp`` when a value changes, so its sum costs no
 ``exp`` at all. A step whose largest ``x_b``
 exceeds ``X_BIG`` (a nearly impossible choice) is scored by the shifted,
 overflow-free form instead.
+
+These kernels inline ``settings_from`` and ``unit_rows`` of
+:mod:`modfit.kernels.agent_grad`; numba's cache does not see a change there, so
+after editing those two, clear ``__pycache__`` (or touch this file).
 """
 
 from __future__ import annotations
