@@ -76,6 +76,10 @@ def fit(
     progress: bool = True,
     map_fn: Callable = map,
     workers: int = 1,
+    sampler: str | None = None,
+    chains: int = 4,
+    draws: int = 1000,
+    tune: int = 1000,
 ) -> FitResult:
     """Fit ``model`` to each subject of ``log``.
 
@@ -112,12 +116,20 @@ def fit(
         Fit subjects in this many processes (not with ``hierarchical``);
         each subject keeps its own child seed, so results do not depend on
         the number of workers.
+    sampler : {None, "nuts"}
+        ``"nuts"``: full Bayesian inference with NUTS (``modfit[bayes]``),
+        per subject or, with ``hierarchical``, the non-centred group model;
+        ``priors`` then apply to the group level. See ``docs/fitting.md``.
+    chains, draws, tune : int
+        NUTS chains, kept draws and adaptation draws per chain.
 
     Returns
     -------
     FitResult
         ``params_``, ``bse_``, ``loglik_``, ``bic_``, ``subjects_`` and
         ``summary()``; subjects that could not be fitted are in ``failed_``.
+        With ``sampler="nuts"`` a PosteriorResult: the same tables from the
+        posterior means, with the draws in ``posterior_``.
     """
     log = _as_log(log)
     m = get_model(model) if isinstance(model, str) else model
@@ -140,6 +152,9 @@ def fit(
             f"no subject of {log.path} can be fitted with {m.name!r}: "
             + "; ".join(f"{k}: {v}" for k, v in failed.items())
         )
+    if sampler is not None:
+        return _sample(m, spec, log, datasets, keys, failed, sampler, free, fixed, priors,
+                       hierarchical, chains, draws, tune, seed, progress)
     if workers > 1 and not hierarchical and len(datasets) > 1:
         result = _fit_in_processes(
             m.name, log, datasets, free, fixed, priors, method, starts, seed, workers, progress
@@ -155,6 +170,43 @@ def fit(
             starts=starts, seed=seed, map_fn=map_fn, progress=progress,
         )
     return _relabel(result, keys, failed, m, log)
+
+
+def _sample(m, spec, log, datasets, keys, failed, sampler, free, fixed, priors, hierarchical,
+            chains, draws, tune, seed, progress):
+    """The ``sampler="nuts"`` branch of :func:`fit` (a PosteriorResult)."""
+    from modfit.fitting.nuts import check_sampler_settings, sample_posterior
+
+    if sampler != "nuts":
+        raise UserError(f"sampler {sampler!r}: the only sampler is 'nuts'")
+    check_sampler_settings(chains, draws, tune)
+    if hierarchical and len(datasets) < 2:
+        raise UserError(
+            f"--hierarchical needs at least 2 subjects; {log.path} has {len(datasets)} "
+            f"that can be fitted ({', '.join(map(str, datasets))})"
+        )
+    pointwise = None
+    if hasattr(m, "step_logprobs"):
+        def pointwise(theta, data):
+            return m.step_logprobs(dict(zip(spec.names, theta, strict=True)), data)
+    result = sample_posterior(
+        spec, datasets, free=free, fixed=fixed, priors=priors, hierarchical=hierarchical,
+        chains=chains, draws=draws, tune=tune, seed=seed, progress=progress,
+        pointwise=pointwise,
+    )
+    from modfit.fitting.posterior import PosteriorResult
+    from modfit.fitting.results import SubjectFit
+
+    dropped = [SubjectFit.failed(key, m.name, result.method, result.names, result.free, why,
+                                 condition=keys[key][1]) for key, why in failed.items()]
+    settings = dict(result.settings_, log=str(log.path), task=log.meta.task, model_kind=m.kind)
+    group = None if result.group_ is None else {"table": result.group_,
+                                                 "converged": result.group_converged_}
+    return PosteriorResult(
+        result.fits + dropped, posterior=result.posterior_, diagnostics=result.diagnostics_,
+        model=result.model, method=result.method, names=result.names, free=result.free,
+        settings=settings, group=group,
+    )
 
 
 def _relabel(result: FitResult, keys: dict, failed: dict, model, log) -> FitResult:

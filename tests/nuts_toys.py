@@ -43,8 +43,9 @@ def rate_mean_loglik(theta: np.ndarray, d: RateMeanData) -> float:
 
 
 def rate_mean_grad(theta: np.ndarray, d: RateMeanData, which: np.ndarray):
-    p, m = float(theta[0]), float(theta[1])
-    full = np.array([d.heads / p - (d.n - d.heads) / (1.0 - p), d.sum_y - d.n * m])
+    p, m = np.float64(theta[0]), np.float64(theta[1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        full = np.array([d.heads / p - (d.n - d.heads) / (1.0 - p), d.sum_y - d.n * m])
     return rate_mean_loglik(theta, d), full[np.asarray(which)]
 
 

@@ -40,6 +40,13 @@ def register(subparsers) -> None:
                    help="one fit per subject and condition")
     p.add_argument("--certify", action="store_true",
                    help="expert models: certify the weights with a convex program")
+    p.add_argument("--sampler", choices=("nuts",), default=None,
+                   help="full Bayesian inference with NUTS (needs modfit[bayes]); with "
+                   "--hierarchical the non-centred group model, --prior then on the group")
+    p.add_argument("--chains", type=int, default=4, help="NUTS chains (4)")
+    p.add_argument("--draws", type=int, default=1000, help="NUTS draws kept per chain (1000)")
+    p.add_argument("--tune", type=int, default=1000, help="NUTS adaptation draws per chain "
+                   "(1000)")
     p.add_argument("--workers", type=int, default=1,
                    help="fit subjects in this many processes (results do not depend on it)")
     p.add_argument("--seed", type=int, default=0)
@@ -86,6 +93,7 @@ def run(args) -> int:
         raise UserError(f"--workers {args.workers}: expected at least 1")
     if args.starts < 1:
         raise UserError(f"--starts {args.starts}: expected at least 1")
+    sampling = _sampler_options(args)
     log = _read(args)
     models = [m.strip() for m in (args.model or default_model(log.meta.task)).split(",")]
     free = [f.strip() for f in args.free.split(",") if f.strip()] if args.free else None
@@ -101,7 +109,7 @@ def run(args) -> int:
                     log, model, free=free, fixed=fixed, priors=priors or None, method=method,
                     starts=args.starts, hierarchical=args.hierarchical, seed=args.seed,
                     by_condition=args.by_condition, progress=not args.no_progress,
-                    workers=args.workers,
+                    workers=args.workers, **sampling,
                 )
             except ModelSpecError as exc:
                 raise UserError(str(exc)) from exc
@@ -120,13 +128,49 @@ def run(args) -> int:
     if len(results) == 1:
         results[0].to_csv(out)
     else:
+        _write_posteriors(results, out)
         write_many(results, out)
         from modfit.fitting.compare import compare
 
         table = compare(results, seed=args.seed)
         print(table.to_string(float_format=lambda x: f"{x:.4g}"))
-    print(f"wrote {out} and {out}.json")
+    posteriors = [str(r.settings_["posterior_file"]) for r in results
+                  if "posterior_file" in r.settings_]
+    print(f"wrote {out} and {out}.json" + "".join(f" and {p}" for p in posteriors))
     return 0
+
+
+def _sampler_options(args) -> dict:
+    """The ``fit(...)`` arguments of ``--sampler``; clear errors for what NUTS cannot use."""
+    if args.sampler is None:
+        return {}
+    from modfit.fitting.nuts import check_sampler_settings
+
+    check_sampler_settings(args.chains, args.draws, args.tune)
+    if args.method == "mle":
+        raise UserError("--sampler nuts samples a posterior; drop --method mle")
+    if args.workers > 1:
+        raise UserError("--sampler nuts runs its chains in parallel threads; drop --workers")
+    try:
+        import arviz  # noqa: F401
+        import nutpie  # noqa: F401
+    except ImportError as exc:
+        raise UserError(f"--sampler nuts needs modfit[bayes] (nutpie, arviz): {exc}") from None
+    return {"sampler": args.sampler, "chains": args.chains, "draws": args.draws,
+            "tune": args.tune}
+
+
+def _write_posteriors(results, out) -> None:
+    """Several NUTS fits in one run: one ``<out>.<model>.nc`` per model."""
+    from pathlib import Path
+
+    from modfit.fitting.posterior import write_netcdf
+
+    for r in results:
+        if hasattr(r, "posterior_"):
+            path = Path(out).with_suffix(f".{r.model}.nc")
+            write_netcdf(r.posterior_, path)
+            r.settings_["posterior_file"] = path.name
 
 
 def write_many(results, out) -> None:

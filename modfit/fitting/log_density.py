@@ -72,11 +72,15 @@ class _Subjects:
         G = np.empty_like(Z)
         total = 0.0
         theta = self.view.base.copy()
-        for s, data in enumerate(self.data):
-            theta[self._index] = X[s]
-            v, g = self._grad(theta, data, self._index)
-            total += float(v)
-            G[s] = np.asarray(g, dtype=float).reshape(-1) * dX[s]
+        try:
+            with np.errstate(all="ignore"):
+                for s, data in enumerate(self.data):
+                    theta[self._index] = X[s]
+                    v, g = self._grad(theta, data, self._index)
+                    total += float(v)
+                    G[s] = np.asarray(g, dtype=float).reshape(-1) * dX[s]
+        except ArithmeticError:  # a model computing in Python floats at an extreme point
+            return -math.inf, G
         if not math.isfinite(total) or not np.all(np.isfinite(G)):
             return -math.inf, G
         return total, G
