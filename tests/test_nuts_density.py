@@ -135,3 +135,18 @@ def test_group_prior_for_a_fixed_parameter_is_refused():
     view = rate_mean_spec().select(free=["p"])
     with pytest.raises(ModelSpecError, match="not a free parameter"):
         HierarchicalDensity(view, datasets(2), {"m": "normal(0, 1)"})
+
+
+def test_jacobian_terms_agree_with_transform():
+    from modfit.fitting.prior_grad import JacobianTerms
+
+    lo = np.array([0.0, 1e-3, -np.inf, -np.inf, -50.0])
+    hi = np.array([1.0, np.inf, 2.0, np.inf, 50.0])
+    t = Transform(lo, hi)
+    Z = np.random.default_rng(0).normal(0, 3, (7, 5))
+    Z[0] = [40.0, -30.0, 25.0, 1e3, -40.0]  # far tails: clipped to the bounds
+    X, D, L, G = JacobianTerms(lo, hi).terms(Z)
+    np.testing.assert_array_equal(X, t.to_natural(Z))
+    np.testing.assert_allclose(D, t.dx_dz(Z), rtol=1e-14, atol=1e-300)
+    np.testing.assert_allclose(L, t.log_abs_dx_dz(Z), rtol=1e-13)
+    np.testing.assert_allclose(G, grad_log_abs_dx_dz(lo, hi, Z), rtol=1e-14)

@@ -29,7 +29,7 @@ import numpy as np
 
 from modfit.errors import ModelSpecError
 from modfit.fitting.optimize import resolve_priors
-from modfit.fitting.prior_grad import grad_log_abs_dx_dz, grad_logpdf
+from modfit.fitting.prior_grad import JacobianTerms, grad_logpdf
 from modfit.fitting.transforms import Transform
 from modfit.models.priors import HalfNormal, Prior, as_prior
 from modfit.models.spec import FreeParams
@@ -60,15 +60,19 @@ class _Subjects:
         self.subjects = [str(s) for s in datasets]
         self.data = list(datasets.values())
         self.transform = Transform.for_params(view.parameters)
+        self.jacobian = JacobianTerms(self.transform.lower, self.transform.upper)
         self.k = view.k
         self.n_subjects = len(self.subjects)
         self._grad = view.spec.loglik_grad
         self._index = np.asarray(view.index, dtype=np.int64)
 
-    def loglik_grad_z(self, Z: np.ndarray) -> tuple[float, np.ndarray]:
-        """Summed log-likelihood and its gradient with respect to ``Z``; ``-inf`` if non-finite."""
-        X = self.transform.to_natural(Z)
-        dX = self.transform.dx_dz(Z)
+    def loglik_grad_z(self, Z: np.ndarray) -> tuple[float, np.ndarray, tuple]:
+        """Summed log-likelihood, its gradient with respect to ``Z``, and the Jacobian terms.
+
+        The log-likelihood is ``-inf`` when any value is not finite.
+        """
+        terms = self.jacobian.terms(Z)
+        X, dX = terms[0], terms[1]
         G = np.empty_like(Z)
         total = 0.0
         theta = self.view.base.copy()
@@ -80,14 +84,14 @@ class _Subjects:
                     total += float(v)
                     G[s] = np.asarray(g, dtype=float).reshape(-1) * dX[s]
         except ArithmeticError:  # a model computing in Python floats at an extreme point
-            return -math.inf, G
+            return -math.inf, G, terms
         if not math.isfinite(total) or not np.all(np.isfinite(G)):
-            return -math.inf, G
-        return total, G
+            return -math.inf, G, terms
+        return total, G, terms
 
     def natural(self, Z: np.ndarray) -> dict[str, np.ndarray]:
         """Natural-scale values per free parameter, each of shape ``(S,)``."""
-        X = self.transform.to_natural(Z)
+        X = self.jacobian.terms(Z)[0]
         return {n: np.ascontiguousarray(X[:, j]) for j, n in enumerate(self.view.free)}
 
 
@@ -125,14 +129,11 @@ class SubjectsDensity(_Subjects):
     def logp_grad(self, u: np.ndarray) -> tuple[float, np.ndarray]:
         """Log posterior density at ``u`` (up to a constant) and its gradient."""
         Z = self.unpack(u)
-        ll, G = self.loglik_grad_z(Z)
+        ll, G, (X, dX, L, gL) = self.loglik_grad_z(Z)
         if not math.isfinite(ll):
             return -math.inf, np.zeros(self.n_dim)
-        t = self.transform
-        X = t.to_natural(Z)
-        dX = t.dx_dz(Z)
-        lp = float(np.sum(t.log_abs_dx_dz(Z)))
-        G = G + grad_log_abs_dx_dz(t.lower, t.upper, Z)
+        lp = float(np.sum(L))
+        G = G + gL
         for j, prior in enumerate(self.priors):
             lp += float(np.sum(prior.logpdf(X[:, j])))
             G[:, j] += grad_logpdf(prior, X[:, j]) * dX[:, j]
@@ -190,12 +191,8 @@ class HierarchicalDensity(_Subjects):
         return u[:k], u[k:2 * k], u[2 * k:].reshape(self.n_subjects, k)
 
     def _mu_prior(self, mu: np.ndarray) -> tuple[float, np.ndarray]:
-        t = self.transform
         lp, g = 0.0, np.empty(self.k)
-        xm = t.to_natural(mu)
-        dxm = t.dx_dz(mu)
-        ljac = t.log_abs_dx_dz(mu)
-        gjac = grad_log_abs_dx_dz(t.lower, t.upper, mu)
+        xm, dxm, ljac, gjac = self.jacobian.terms(mu)
         for j, prior in enumerate(self.mu_priors):
             if prior is None:
                 d = (mu[j] - self.mu_center[j]) / GROUP_MU_SD
@@ -211,7 +208,7 @@ class HierarchicalDensity(_Subjects):
         mu, log_sd, eta = self.unpack(u)
         sd = np.exp(log_sd)
         Z = mu[None, :] + sd[None, :] * eta
-        ll, Gz = self.loglik_grad_z(Z)
+        ll, Gz, _ = self.loglik_grad_z(Z)
         if not math.isfinite(ll):
             return -math.inf, np.zeros(self.n_dim)
         lp_mu, g_mu = self._mu_prior(mu)
@@ -232,7 +229,7 @@ class HierarchicalDensity(_Subjects):
         out = self.natural(mu[None, :] + sd[None, :] * eta)
         out["mu_z"] = np.ascontiguousarray(mu)
         out["sd_z"] = np.ascontiguousarray(sd)
-        out["group_median"] = np.ascontiguousarray(self.transform.to_natural(mu))
+        out["group_median"] = np.ascontiguousarray(self.jacobian.terms(mu)[0])
         return out
 
     def initial_point(self, rng: np.random.Generator) -> np.ndarray:
