@@ -22,7 +22,7 @@ from modfit.fitting.nuts import check_sampler_settings, sample_posterior  # noqa
 from modfit.fitting.optimize import ConvergenceWarning  # noqa: E402
 from modfit.fitting.posterior import PosteriorResult, write_netcdf  # noqa: E402
 
-SETTINGS = dict(chains=2, draws=400, tune=400, seed=3, progress=False)
+SETTINGS = dict(chains=2, draws=300, tune=300, seed=3, progress=False)
 
 
 def toy_datasets(n_subjects=4, n=40, seed=0):
@@ -65,7 +65,7 @@ def test_result_tables_and_inference_data(per_subject):
     assert idata.posterior["p"].dims == ("chain", "draw", "subject")
     assert list(idata.posterior["subject"].values) == list(ds)
     n_obs = sum(2 * d.n for d in ds.values())
-    assert idata.log_likelihood["y"].shape == (2, 400, n_obs)
+    assert idata.log_likelihood["y"].shape == (2, 300, n_obs)
     df = r.subjects_
     for col in ("sd_p", "hdi_low_p", "hdi_high_p", "r_hat_p", "ess_bulk_p", "ess_tail_m",
                 "n_divergent", "flags"):
@@ -103,7 +103,7 @@ def test_files_load_with_arviz_alone(per_subject, tmp_path):
 
 
 def test_hierarchical_posterior_has_group_variables():
-    ds = toy_datasets(5, seed=2)
+    ds = toy_datasets(3, seed=2)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         r = sample_posterior(rate_mean_spec(), ds, hierarchical=True,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from modfit.errors import UserError
@@ -10,19 +11,61 @@ from modfit.errors import UserError
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "compare",
-        help="compare models: summed BIC, evidence, random-effects BMS",
+        help="compare models: summed BIC, evidence, random-effects BMS, PSIS-LOO",
         description="Compare models fitted to the same subjects (one FITS.csv per model): "
         "summed AIC, BIC and Laplace evidence, expected model frequencies, exceedance and "
-        "protected exceedance probabilities (Rigoux et al. 2014).",
+        "protected exceedance probabilities (Rigoux et al. 2014). Posterior files of NUTS "
+        "fits (FITS.nc beside FITS.csv, or given directly) add PSIS-LOO: elpd, its se, "
+        "and Pareto-k warnings (Vehtari et al. 2017).",
     )
     p.add_argument("fits", nargs="+",
-                   help="FITS.csv files written by 'modfit fit' (a file may hold several models)")
-    p.add_argument("--evidence", choices=("lme", "bic"), default="lme",
-                   help="log evidence used by BMS (default: Laplace LME)")
+                   help="FITS.csv files written by 'modfit fit' (a file may hold several "
+                   "models), or posterior .nc files of 'modfit fit --sampler nuts'")
+    p.add_argument("--evidence", choices=("lme", "bic"), default=None,
+                   help="log evidence used by BMS (default: Laplace LME; BIC when a model "
+                   "has none, as NUTS fits)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None, help="write the table as CSV")
     p.add_argument("--force", action="store_true")
     p.set_defaults(func=run)
+
+
+def _posterior_beside(path: Path, model: str, n_models: int) -> Path | None:
+    """The posterior file a FITS.csv names in its sidecar, or the usual name beside it."""
+    side = Path(f"{path}.json")
+    names = []
+    if side.exists():
+        try:
+            meta = json.loads(side.read_text())
+        except (OSError, ValueError):
+            meta = {}
+        entries = meta.get("models", [meta])
+        for e in entries:
+            if e.get("model", model) == model and "posterior_file" in e.get("settings", {}):
+                names.append(e["settings"]["posterior_file"])
+    names.append(path.with_suffix(f".{model}.nc").name if n_models > 1 else
+                 path.with_suffix(".nc").name)
+    for n in names:
+        if (path.parent / n).exists():
+            return path.parent / n
+    return None
+
+
+def _read_fits(path: str):
+    import pandas as pd
+
+    if not Path(path).exists():
+        raise UserError(f"{path}: no such file")
+    try:
+        df = pd.read_csv(path)
+    except Exception as exc:  # pandas raises several types for a bad CSV
+        raise UserError(f"{path}: not a readable CSV ({exc})") from None
+    missing = {"subject", "model", "loglik", "bic"} - set(df.columns)
+    if missing:
+        raise UserError(f"{path}: not a FITS.csv (missing {sorted(missing)})")
+    if "condition" in df.columns and df["condition"].notna().any():
+        df = df.assign(subject=df["subject"].astype(str) + "@" + df["condition"].astype(str))
+    return [part for _, part in df.groupby("model", sort=False)]
 
 
 def run(args) -> int:
@@ -32,27 +75,50 @@ def run(args) -> int:
     from modfit.fitting.compare import compare
     from modfit.formats.atomic import atomic_write
 
-    frames = []
+    frames, posteriors = [], {}
     for path in args.fits:
-        if not Path(path).exists():
-            raise UserError(f"{path}: no such file")
-        try:
-            df = pd.read_csv(path)
-        except Exception as exc:  # pandas raises several types for a bad CSV
-            raise UserError(f"{path}: not a readable CSV ({exc})") from None
-        missing = {"subject", "model", "loglik", "bic"} - set(df.columns)
-        if missing:
-            raise UserError(f"{path}: not a FITS.csv (missing {sorted(missing)})")
-        if "condition" in df.columns and df["condition"].notna().any():
-            df = df.assign(subject=df["subject"].astype(str) + "@" + df["condition"].astype(str))
-        frames.extend(part for _, part in df.groupby("model", sort=False))
-    if len(frames) < 2:
+        if Path(path).suffix.lower() == ".nc":
+            from modfit.fitting.loo import model_name, read_posterior
+
+            posteriors[model_name(read_posterior(path), path)] = Path(path)
+            continue
+        parts = _read_fits(path)
+        for part in parts:
+            model = str(part["model"].iloc[0])
+            nc = _posterior_beside(Path(path), model, len(parts))
+            if nc is not None:
+                posteriors.setdefault(model, nc)
+        frames.extend(parts)
+    if len(frames) < 2 and len(posteriors) < 2:
         raise UserError("the files hold only one model; compare needs at least two")
-    try:
-        table = compare(frames, evidence=args.evidence, seed=args.seed)
-    except ValueError as exc:
-        raise UserError(str(exc)) from exc
-    with pd.option_context("display.width", 120, "display.max_columns", 20):
+    table = None
+    if len(frames) >= 2:
+        evidence = args.evidence
+        if evidence is None:
+            no_lme = [str(f["model"].iloc[0]) for f in frames
+                      if "lme" not in f.columns or not f["lme"].notna().any()]
+            evidence = "bic" if no_lme else "lme"
+            if no_lme:
+                print(f"note: {', '.join(no_lme)} has no Laplace evidence (a NUTS fit): "
+                      "BMS uses -BIC/2")
+        try:
+            table = compare(frames, evidence=evidence, seed=args.seed)
+        except ValueError as exc:
+            raise UserError(str(exc)) from exc
+    if len(posteriors) >= 1:
+        import warnings
+
+        from modfit.fitting.loo import loo_table
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            loo = loo_table(list(posteriors.values()), names=list(posteriors))
+        for note in loo.attrs["warnings"]:
+            print(f"warning: {note}")
+        attrs = {} if table is None else dict(table.attrs)
+        table = loo if table is None else table.join(loo, how="left")
+        table.attrs.update(attrs)
+    with pd.option_context("display.width", 160, "display.max_columns", 30):
         print(table.to_string(float_format=lambda x: f"{x:.4g}"))
     if "bor" in table.attrs:
         print(f"Bayesian omnibus risk: {table.attrs['bor']:.4g}")

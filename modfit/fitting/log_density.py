@@ -181,6 +181,7 @@ class HierarchicalDensity(_Subjects):
                 raise ModelSpecError(f"prior given for {name!r}, which is not a free parameter")
         self.mu_priors: list[Prior | None] = [as_prior(priors.get(n)) for n in view.free]
         self.mu_center = self.transform.to_unbounded(view.defaults, eps=1e-6)
+        self._all_default_mu = all(p is None for p in self.mu_priors)
         self.sd_prior = as_prior(sd_prior)
         self.n_dim = (2 + self.n_subjects) * self.k
 
@@ -191,13 +192,15 @@ class HierarchicalDensity(_Subjects):
         return u[:k], u[k:2 * k], u[2 * k:].reshape(self.n_subjects, k)
 
     def _mu_prior(self, mu: np.ndarray) -> tuple[float, np.ndarray]:
+        d = (mu - self.mu_center) / GROUP_MU_SD
+        if self._all_default_mu:
+            return -0.5 * float(d @ d), -d / GROUP_MU_SD
         lp, g = 0.0, np.empty(self.k)
         xm, dxm, ljac, gjac = self.jacobian.terms(mu)
         for j, prior in enumerate(self.mu_priors):
             if prior is None:
-                d = (mu[j] - self.mu_center[j]) / GROUP_MU_SD
-                lp += -0.5 * d * d
-                g[j] = -d / GROUP_MU_SD
+                lp += -0.5 * d[j] * d[j]
+                g[j] = -d[j] / GROUP_MU_SD
             else:
                 lp += float(prior.logpdf(xm[j])) + float(ljac[j])
                 g[j] = float(grad_logpdf(prior, xm[j])) * dxm[j] + gjac[j]

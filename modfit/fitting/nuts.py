@@ -273,6 +273,8 @@ def sample_posterior(
     idata = run_nuts(density, chains=chains, draws=draws, tune=tune, seed=seed, cores=cores,
                      progress=progress, target_accept=target_accept, maxdepth=maxdepth)
     add_log_likelihood(idata, density, pointwise)
+    for group in ("posterior", "log_likelihood"):
+        idata[group].attrs.update(modfit_model=spec.name, modfit_method=method)
     diag = Diagnostics(idata)
 
     def flags_of(subject: str) -> list[str]:

@@ -1,0 +1,71 @@
+"""PSIS-LOO from posterior files, alone and beside BIC/BMS in ``modfit compare``."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pandas as pd
+import pytest
+from nuts_toys import rate_mean_data, rate_mean_pointwise, rate_mean_spec
+
+pytest.importorskip("nutpie")
+
+from modfit.cli.main import main  # noqa: E402
+from modfit.errors import UserError  # noqa: E402
+from modfit.fitting.loo import loo_table  # noqa: E402
+from modfit.fitting.nuts import sample_posterior  # noqa: E402
+from modfit.fitting.optimize import ConvergenceWarning  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def two_fits(tmp_path_factory):
+    """The true model (m free) and a wrong one (m held at 3) on data with m near 0."""
+    rng = np.random.default_rng(4)
+    ds = {f"s{i}": rate_mean_data(0.4, 0.1 * i, 25, rng) for i in range(3)}
+    folder = tmp_path_factory.mktemp("loo")
+    paths = {}
+    for name, fixed in (("free-m", None), ("m-at-3", {"m": 3.0})):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            r = sample_posterior(rate_mean_spec(name=name), ds, fixed=fixed, chains=2,
+                                 draws=200, tune=200, seed=1, progress=False,
+                                 pointwise=rate_mean_pointwise)
+        paths[name] = r.to_csv(folder / f"{name}.csv")
+    return paths
+
+
+def test_loo_table_prefers_the_true_model(two_fits):
+    t = loo_table([p.with_suffix(".nc") for p in two_fits.values()])
+    assert list(t.index) == ["free-m", "m-at-3"]
+    assert t.loc["free-m", "elpd_diff"] == 0.0
+    assert t.loc["m-at-3", "elpd_diff"] > 4 * t.loc["m-at-3", "se_diff"]
+    assert (t["n_obs_loo"] == 150).all()
+    assert t.loc["free-m", "se_loo"] > 0
+
+
+def test_compare_cli_adds_loo_next_to_bic(two_fits, tmp_path, capsys):
+    out = tmp_path / "cmp.csv"
+    code = main(["compare", *map(str, two_fits.values()), "--out", str(out)])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "BMS uses -BIC/2" in text and "elpd_loo" in text
+    table = pd.read_csv(out, index_col="model")
+    for col in ("bic", "pxp", "elpd_loo", "se_loo", "pareto_k_bad"):
+        assert col in table.columns
+    assert table["elpd_loo"].notna().all()
+
+
+def test_compare_cli_reads_posterior_files_alone(two_fits, capsys):
+    ncs = [str(p.with_suffix(".nc")) for p in two_fits.values()]
+    assert main(["compare", *ncs]) == 0
+    assert "elpd_loo" in capsys.readouterr().out
+
+
+def test_bad_posterior_files(tmp_path, capsys):
+    bad = tmp_path / "bad.nc"
+    bad.write_text("not netcdf")
+    with pytest.raises(UserError, match="not a readable netCDF posterior"):
+        loo_table([bad])
+    assert main(["compare", str(bad), str(tmp_path / "missing.nc")]) == 2
+    assert "bad.nc: not a readable netCDF posterior" in capsys.readouterr().err
