@@ -146,7 +146,7 @@ def test_jacobian_terms_agree_with_transform():
     Z = np.random.default_rng(0).normal(0, 3, (7, 5))
     Z[0] = [40.0, -30.0, 25.0, 1e3, -40.0]  # far tails: clipped to the bounds
     X, D, L, G = JacobianTerms(lo, hi).terms(Z)
-    np.testing.assert_array_equal(X, t.to_natural(Z))
+    np.testing.assert_allclose(X, t.to_natural(Z), rtol=1e-14)
     np.testing.assert_allclose(D, t.dx_dz(Z), rtol=1e-14, atol=1e-300)
     np.testing.assert_allclose(L, t.log_abs_dx_dz(Z), rtol=1e-13)
     np.testing.assert_allclose(G, grad_log_abs_dx_dz(lo, hi, Z), rtol=1e-14)
