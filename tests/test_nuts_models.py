@@ -1,0 +1,82 @@
+"""NUTS on the registered learner models and the bundled log, against MAP and EB.
+
+Runs once the models carry their exact gradient (issue 8); until then each
+test is skipped, saying so.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pandas as pd
+import pytest
+
+pytest.importorskip("nutpie")
+
+from modfit.cli.main import main  # noqa: E402
+from modfit.fit import fit  # noqa: E402
+from modfit.fitting.optimize import ConvergenceWarning  # noqa: E402
+from modfit.formats import read_log  # noqa: E402
+from modfit.models.registry import get_model  # noqa: E402
+
+BUNDLED = "datasets/bimanual_credit_sim.csv"
+MODEL = "bimanual-credit"
+FREE = ["alpha", "tau"]
+FIXED = {"beta": 0.3}  # the generating value (datasets/README.md)
+
+
+@pytest.fixture(scope="module")
+def log():
+    log = read_log(BUNDLED)
+    if get_model(MODEL).spec(log.meta).loglik_grad is None:
+        pytest.skip(f"{MODEL} has no exact gradient yet (issue 8)")
+    return log
+
+
+def quiet_fit(*args, **kwargs):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        return fit(*args, **kwargs)
+
+
+def test_posterior_means_follow_map_and_group_follows_eb(log):
+    subjects = log.subjects[:8]
+    common = dict(free=FREE, fixed=FIXED, subjects=subjects, seed=2, progress=False)
+    nuts = quiet_fit(log, MODEL, sampler="nuts", chains=2, draws=200, tune=250, **common)
+    mapfit = quiet_fit(log, MODEL, method="map", starts=2, **common)
+    for p in FREE:
+        r = np.corrcoef(nuts.params_[p], mapfit.params_.loc[nuts.params_.index, p])[0, 1]
+        assert r > 0.9, (p, r)
+    hier = quiet_fit(log, MODEL, sampler="nuts", hierarchical=True, chains=2, draws=200,
+                     tune=250, **common)
+    eb = quiet_fit(log, MODEL, hierarchical=True, starts=2, **common)
+    post = hier.posterior_.posterior
+    for p in FREE:
+        mu = post["mu_z"].sel(parameter=p).values.ravel()
+        # EB's group mean lies inside the posterior of the group mean
+        lo, hi = np.quantile(mu, [0.005, 0.995])
+        assert lo <= eb.group_.loc[p, "mu_z"] <= hi, (p, lo, hi, eb.group_.loc[p, "mu_z"])
+    # and the hierarchical posterior means recover the generating alpha about as well as EB
+    truth = 0.3
+    err_nuts = np.abs(hier.params_["alpha"] - truth).mean()
+    err_eb = np.abs(eb.params_["alpha"] - truth).mean()
+    assert err_nuts <= 1.5 * err_eb + 0.01, (err_nuts, err_eb)
+
+
+def test_cli_nuts_fit_writes_csv_and_posterior(log, tmp_path, capsys):
+    one = tmp_path / "FITS.csv"
+    args = ["fit", BUNDLED, "--model", MODEL, "--free", ",".join(FREE), "--fix", "beta=0.3",
+            "--sampler", "nuts", "--hierarchical", "--chains", "2", "--draws", "150",
+            "--tune", "200", "--seed", "4", "--out", str(one), "--no-progress"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "nuts-hierarchical" in out and "FITS.nc" in out
+    df = pd.read_csv(one)
+    assert len(df) == len(log.subjects)
+    assert {"hdi_low_alpha", "r_hat_tau", "ess_bulk_alpha"} <= set(df.columns)
+    import arviz as az
+
+    idata = az.from_netcdf(tmp_path / "FITS.nc")
+    n_obs = int(idata.observed_data["n_obs"].sum())
+    assert idata.log_likelihood["y"].sizes["obs"] == n_obs
