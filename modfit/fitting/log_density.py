@@ -73,18 +73,20 @@ class _Subjects:
         """
         terms = self.jacobian.terms(Z)
         X, dX = terms[0], terms[1]
-        G = np.empty_like(Z)
         total = 0.0
         theta = self.view.base.copy()
+        index, grad = self._index, self._grad
+        rows = []
         try:
             with np.errstate(all="ignore"):
-                for s, data in enumerate(self.data):
-                    theta[self._index] = X[s]
-                    v, g = self._grad(theta, data, self._index)
-                    total += float(v)
-                    G[s] = np.asarray(g, dtype=float).reshape(-1) * dX[s]
+                for x, data in zip(X.tolist(), self.data, strict=True):
+                    theta[index] = x
+                    v, g = grad(theta, data, index)
+                    total += v
+                    rows.append(g)
+                G = np.array(rows, dtype=float).reshape(Z.shape) * dX
         except ArithmeticError:  # a model computing in Python floats at an extreme point
-            return -math.inf, G, terms
+            return -math.inf, np.zeros_like(Z), terms
         if not math.isfinite(total) or not np.all(np.isfinite(G)):
             return -math.inf, G, terms
         return total, G, terms
