@@ -219,3 +219,24 @@ def test_cli_interrupt_leaves_no_output(tmp_path, monkeypatch, fd_gradients):
                  "--no-progress"])
     assert code == 130
     assert list(tmp_path.iterdir()) == []
+
+
+def test_ctrl_c_while_sampling_raises():
+    """An interrupt in the middle of sampling propagates (nutpie alone would return the
+    draws so far as a finished trace)."""
+    import _thread
+    import threading
+
+    spec = rate_mean_spec()
+    calls = {"n": 0}
+
+    def slow_grad(theta, data, which):
+        calls["n"] += 1
+        if calls["n"] == 300:
+            threading.Timer(0.05, _thread.interrupt_main).start()
+        return spec.loglik_grad(theta, data, which)
+
+    with pytest.raises(KeyboardInterrupt):
+        sample_posterior(dataclasses.replace(spec, loglik_grad=slow_grad), toy_datasets(2),
+                         chains=2, draws=20000, tune=500, seed=0, progress=False)
+    assert calls["n"] < 20000, calls  # stopped soon, not at the end of 2 x 20500 draws

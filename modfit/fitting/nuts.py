@@ -127,11 +127,22 @@ def run_nuts(
     if cores is None:
         cores = max(1, min(chains, os.cpu_count() or 1))
     nut_seed = int(root.generate_state(1, dtype=np.uint32)[0])
-    return nutpie.sample(
+    sampler = nutpie.sample(
         model, draws=draws, tune=tune, chains=chains, cores=cores, seed=nut_seed,
         progress_bar=progress, save_warmup=False, target_accept=target_accept,
-        maxdepth=maxdepth,
+        maxdepth=maxdepth, blocking=False,
     )
+    # nutpie's blocking call answers Ctrl-C with the draws so far as if finished; here an
+    # interrupt stays an interrupt, so no caller writes a partial posterior as a whole one
+    try:
+        idata = sampler.wait()
+    except KeyboardInterrupt:
+        sampler.cancel()
+        raise
+    got = idata.posterior.sizes.get("draw", 0) if "posterior" in idata.groups() else 0
+    if got != draws or idata.posterior.sizes.get("chain", 0) != chains:
+        raise RuntimeError(f"nutpie returned {got} draws of {draws} per chain; sampling stopped")
+    return idata
 
 
 def _draws_theta(idata, density) -> np.ndarray:
