@@ -202,8 +202,10 @@ def _sample(m, spec, log, datasets, keys, failed, sampler, free, fixed, priors, 
     settings = dict(result.settings_, log=str(log.path), task=log.meta.task, model_kind=m.kind)
     group = None if result.group_ is None else {"table": result.group_,
                                                  "converged": result.group_converged_}
+    fits = [dataclasses.replace(f, condition=keys.get(str(f.subject), (None, None))[1])
+            for f in result.fits]
     return PosteriorResult(
-        result.fits + dropped, posterior=result.posterior_, diagnostics=result.diagnostics_,
+        fits + dropped, posterior=result.posterior_, diagnostics=result.diagnostics_,
         model=result.model, method=result.method, names=result.names, free=result.free,
         settings=settings, group=group,
     )

@@ -90,6 +90,11 @@ def test_files_load_with_arviz_alone(per_subject, tmp_path):
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
     df = pd.read_csv(out)
     assert "r_hat_m" in df.columns and len(df) == 4
+    from modfit.fitting.results import FitResult
+
+    back = FitResult.from_csv(out)
+    pd.testing.assert_frame_equal(back.params_, r.params_, check_exact=False, rtol=1e-12)
+    assert back.method == "nuts" and back.settings_["posterior_file"] == "FITS.nc"
     code = (
         "import sys, arviz as az\n"
         f"d = az.from_netcdf({str(nc)!r})\n"
@@ -107,7 +112,8 @@ def test_hierarchical_posterior_has_group_variables():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         r = sample_posterior(rate_mean_spec(), ds, hierarchical=True,
-                             priors={"p": "beta(2, 2)"}, **SETTINGS)
+                             priors={"p": "beta(2, 2)"}, chains=2, draws=150, tune=200, seed=3,
+                             progress=False)
     post = r.posterior_.posterior
     assert post["mu_z"].dims == ("chain", "draw", "parameter")
     assert list(post["parameter"].values) == ["p", "m"]
