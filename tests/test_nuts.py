@@ -68,7 +68,7 @@ def test_result_tables_and_inference_data(per_subject):
     assert idata.log_likelihood["y"].shape == (2, 300, n_obs)
     df = r.subjects_
     for col in ("sd_p", "hdi_low_p", "hdi_high_p", "r_hat_p", "ess_bulk_p", "ess_tail_m",
-                "n_divergent", "flags"):
+                "n_divergent", "n_maxdepth", "flags"):
         assert col in df.columns
     assert (df["hdi_low_p"] < df["p"]).all() and (df["p"] < df["hdi_high_p"]).all()
     # the per-observation log-likelihoods add up to the subject's at each draw
@@ -139,6 +139,8 @@ def test_non_finite_density_counts_as_divergence():
         r = sample_posterior(dataclasses.replace(spec, loglik_grad=cliff), ds, **SETTINGS)
     assert r.diagnostics_.n_divergent > 0
     assert (r.posterior_.posterior["m"].values <= 0.2).all()
+    assert r.subjects_["flags"].str.contains("divergent transition").all()
+    assert not r.subjects_["converged"].any()
     assert "divergent" in r.summary()
 
 

@@ -289,7 +289,7 @@ def sample_posterior(
     diag = Diagnostics(idata)
 
     def flags_of(subject: str) -> list[str]:
-        return diag.flags([f"{n}[{subject}]" for n in view.free])
+        return diag.sampler_flags() + diag.flags([f"{n}[{subject}]" for n in view.free])
 
     fits = subject_fits(idata, density, method, chains, flags_of)
     settings = settings_dict(spec, view, [None] * view.k, method, seed, 0, None, None,

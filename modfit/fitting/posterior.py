@@ -9,7 +9,9 @@ means and whose ``se_`` are posterior SDs, with the draws themselves in
 Diagnostics (thresholds after Vehtari et al. 2021 and Stan's defaults):
 divergent transitions, R-hat above 1.01, bulk or tail ESS below 400, and
 draws that hit the tree-depth limit. Each is flagged in ``summary()``, in the
-CSV (``r_hat_<p>``, ``ess_bulk_<p>``, ``ess_tail_<p>``, ``flags``) and by a
+CSV (``r_hat_<p>``, ``ess_bulk_<p>``, ``ess_tail_<p>``, ``n_divergent``,
+``n_maxdepth``, ``flags``; the run's divergences and tree-depth hits belong to
+every subject, as all are sampled in one run) and by a
 :class:`~modfit.fitting.optimize.ConvergenceWarning`.
 """
 
@@ -140,8 +142,10 @@ class PosteriorResult(FitResult):
                     for s in df["subject"].astype(str)
                 ]
         extra["n_divergent"] = [self.diagnostics_.n_divergent] * len(df)
+        extra["n_maxdepth"] = [self.diagnostics_.n_maxdepth] * len(df)
+        run_flags = self.diagnostics_.sampler_flags()
         extra["flags"] = [
-            "; ".join(self._subject_flags(s) if e is None or e != e else [])
+            "; ".join(run_flags + self._subject_flags(s) if e is None or e != e else [])
             for s, e in zip(df["subject"].astype(str), df["error"], strict=True)
         ]
         add = pd.DataFrame(extra, index=df.index)
