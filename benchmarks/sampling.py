@@ -99,16 +99,18 @@ def run_job(label, log, model_name, chains, draws, tune, allow_fd) -> dict:
     def pointwise(theta, data):
         return m.step_logprobs(dict(zip(spec.names, theta, strict=True)), data)
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ConvergenceWarning)
         r = sample_posterior(spec, datasets, free=free, hierarchical=True, chains=chains,
                              draws=draws, tune=tune, seed=1, progress=False,
                              pointwise=pointwise)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     t = r.diagnostics_.table
     out = {
-        "label": label, "gradient": gradient, "wall_s": wall,
+        "label": label, "gradient": gradient, "wall_s": wall, "cpu_s": cpu,
+        "sampling_s": r.settings_["timing"]["sampling_s"],
+        "loglik_s": r.settings_["timing"]["log_likelihood_s"],
         "subjects": len(datasets), "free": free, "dim": (2 + len(datasets)) * len(free),
         "max_r_hat": float(t["r_hat"].max()), "min_ess_bulk": float(t["ess_bulk"].min()),
         "min_ess_tail": float(t["ess_tail"].min()),
@@ -126,7 +128,10 @@ def report(res: dict, chains: int, draws: int, tune: int) -> None:
     print(f"\n== {res['label']}: hierarchical, {res['subjects']} subjects, free "
           f"{', '.join(res['free'])} ({res['dim']} sampled dimensions), {chains} chains x "
           f"({tune} tune + {draws} draws), gradient: {res['gradient']}")
-    print(f"wall time            {res['wall_s']:9.1f} s   (Stan: {STAN_WALL_S:.0f} s)")
+    print(f"wall time            {res['wall_s']:9.1f} s   (Stan: {STAN_WALL_S:.0f} s); sampling "
+          f"{res['sampling_s']:.1f} s, per-observation log-likelihoods {res['loglik_s']:.1f} s")
+    print(f"CPU time (process)   {res['cpu_s']:9.1f} s   (on an idle machine wall time is about "
+          "CPU time / cores in use)")
     print(f"max r_hat            {res['max_r_hat']:9.4f}     (Stan: 1.03)")
     print(f"min ess_bulk         {res['min_ess_bulk']:9.0f}     (Stan: {STAN_MIN_ESS:.0f})")
     print(f"min ess_tail         {res['min_ess_tail']:9.0f}")

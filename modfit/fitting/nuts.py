@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import os
+import time
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -281,9 +282,12 @@ def sample_posterior(
         density = SubjectsDensity(view, datasets, priors)
         method = "nuts"
         prior_text = {n: str(p) for n, p in zip(view.free, density.priors, strict=True)}
+    t0 = time.perf_counter()
     idata = run_nuts(density, chains=chains, draws=draws, tune=tune, seed=seed, cores=cores,
                      progress=progress, target_accept=target_accept, maxdepth=maxdepth)
+    t1 = time.perf_counter()
     add_log_likelihood(idata, density, pointwise)
+    timing = {"sampling_s": t1 - t0, "log_likelihood_s": time.perf_counter() - t1}
     for group in ("posterior", "log_likelihood"):
         idata[group].attrs.update(modfit_model=spec.name, modfit_method=method)
     diag = Diagnostics(idata)
@@ -297,6 +301,7 @@ def sample_posterior(
                              target_accept=target_accept, maxdepth=maxdepth,
                              hierarchical=hierarchical)
     settings["priors"] = prior_text
+    settings["timing"] = timing
     group = None
     if hierarchical:
         group = {"table": group_table(diag, idata, density.transform, view.free),
