@@ -118,6 +118,7 @@ def run(args) -> int:
         attrs = {} if table is None else dict(table.attrs)
         table = loo if table is None else table.join(loo, how="left")
         table.attrs.update(attrs)
+    assert table is not None  # at least two models or posteriors, checked above
     with pd.option_context("display.width", 160, "display.max_columns", 30):
         print(table.to_string(float_format=lambda x: f"{x:.4g}"))
     if "bor" in table.attrs:

@@ -63,7 +63,9 @@ class _Subjects:
         self.jacobian = JacobianTerms(self.transform.lower, self.transform.upper)
         self.k = view.k
         self.n_subjects = len(self.subjects)
-        self._grad = view.spec.loglik_grad
+        grad = view.spec.loglik_grad
+        assert grad is not None  # require_gradient refused the model otherwise
+        self._grad = grad
         self._index = np.asarray(view.index, dtype=np.int64)
 
     def loglik_grad_z(self, Z: np.ndarray) -> tuple[float, np.ndarray, tuple]:
@@ -121,7 +123,11 @@ class SubjectsDensity(_Subjects):
     def __init__(self, view: FreeParams, datasets: Mapping[str, Any],
                  priors: Mapping[str, Prior | str] | None = None):
         super().__init__(view, datasets)
-        self.priors: list[Prior] = [p for p in resolve_priors(view, priors, "map")]
+        self.priors: list[Prior] = []
+        for name, p in zip(view.free, resolve_priors(view, priors, "map"), strict=True):
+            if p is None:  # resolve_priors refuses this for "map"; kept for the type checker
+                raise ModelSpecError(f"NUTS needs a prior for {name!r}")
+            self.priors.append(p)
         self.n_dim = self.n_subjects * self.k
 
     def unpack(self, u: np.ndarray) -> np.ndarray:
@@ -184,7 +190,10 @@ class HierarchicalDensity(_Subjects):
         self.mu_priors: list[Prior | None] = [as_prior(priors.get(n)) for n in view.free]
         self.mu_center = self.transform.to_unbounded(view.defaults, eps=1e-6)
         self._all_default_mu = all(p is None for p in self.mu_priors)
-        self.sd_prior = as_prior(sd_prior)
+        sd = as_prior(sd_prior)
+        if sd is None:
+            raise ModelSpecError("the group SD prior must be a distribution, e.g. halfnormal(1)")
+        self.sd_prior: Prior = sd
         self.n_dim = (2 + self.n_subjects) * self.k
 
     def unpack(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -42,9 +42,9 @@ def check_sampler_settings(chains: int, draws: int, tune: int) -> None:
 
 
 def _variables(density) -> tuple[list[str], list[tuple[int, ...]], dict[str, tuple[str, ...]]]:
-    names = list(density.view.free)
+    names: list[str] = list(density.view.free)
     shapes: list[tuple[int, ...]] = [(density.n_subjects,)] * len(names)
-    dims = {n: ("subject",) for n in names}
+    dims: dict[str, tuple[str, ...]] = {n: ("subject",) for n in names}
     if hasattr(density, "mu_priors"):
         for g in ("mu_z", "sd_z", "group_median"):
             names.append(g)
@@ -270,26 +270,30 @@ def sample_posterior(
 
     check_sampler_settings(chains, draws, tune)
     view = spec.select(free, fixed)
+    density: HierarchicalDensity | SubjectsDensity
     if hierarchical:
-        density = HierarchicalDensity(view, datasets, priors)
+        group_density = HierarchicalDensity(view, datasets, priors)
         method = "nuts-hierarchical"
         prior_text = {n: (f"group median ~ {p}" if p is not None else
-                          f"mu_z ~ normal({density.mu_center[j]:.4g}, 2)")
-                      for j, (n, p) in enumerate(zip(view.free, density.mu_priors,
+                          f"mu_z ~ normal({group_density.mu_center[j]:.4g}, 2)")
+                      for j, (n, p) in enumerate(zip(view.free, group_density.mu_priors,
                                                      strict=True))}
-        prior_text["sd_z"] = f"each ~ {density.sd_prior}"
+        prior_text["sd_z"] = f"each ~ {group_density.sd_prior}"
+        density = group_density
     else:
-        density = SubjectsDensity(view, datasets, priors)
+        subjects_density = SubjectsDensity(view, datasets, priors)
         method = "nuts"
-        prior_text = {n: str(p) for n, p in zip(view.free, density.priors, strict=True)}
+        prior_text = {n: str(p) for n, p in zip(view.free, subjects_density.priors,
+                                                strict=True)}
+        density = subjects_density
     t0 = time.perf_counter()
     idata = run_nuts(density, chains=chains, draws=draws, tune=tune, seed=seed, cores=cores,
                      progress=progress, target_accept=target_accept, maxdepth=maxdepth)
     t1 = time.perf_counter()
     add_log_likelihood(idata, density, pointwise)
     timing = {"sampling_s": t1 - t0, "log_likelihood_s": time.perf_counter() - t1}
-    for group in ("posterior", "log_likelihood"):
-        idata[group].attrs.update(modfit_model=spec.name, modfit_method=method)
+    for name in ("posterior", "log_likelihood"):
+        idata[name].attrs.update(modfit_model=spec.name, modfit_method=method)
     diag = Diagnostics(idata)
 
     def flags_of(subject: str) -> list[str]:
@@ -302,7 +306,7 @@ def sample_posterior(
                              hierarchical=hierarchical)
     settings["priors"] = prior_text
     settings["timing"] = timing
-    group = None
+    group: dict[str, Any] | None = None
     if hierarchical:
         group = {"table": group_table(diag, idata, density.transform, view.free),
                  "converged": not diag.flags(

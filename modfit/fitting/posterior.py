@@ -53,7 +53,7 @@ class Diagnostics:
     def __init__(self, idata, hdi_prob: float = HDI_PROB):
         import arviz as az
 
-        s = az.summary(idata, hdi_prob=hdi_prob, round_to="none", kind="all")
+        s = pd.DataFrame(az.summary(idata, hdi_prob=hdi_prob, round_to="none", kind="all"))
         lo, hi = [c for c in s.columns if c.startswith("hdi_")][:2]
         self.table = s.rename(columns={lo: "hdi_low", hi: "hdi_high"})[
             ["mean", "sd", "hdi_low", "hdi_high", "ess_bulk", "ess_tail", "r_hat"]

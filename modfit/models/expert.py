@@ -31,14 +31,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from itertools import combinations
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
 
 from modfit.errors import ModelSpecError
 from modfit.kernels import expert as kernels
+from modfit.models.expert_likelihood import ExpertLikelihood, tabular_unit_values
 from modfit.models.parameters import Parameter
 from modfit.models.spec import ModelSpec
+from modfit.trajectory import Trajectory
 
 DEFAULT_RADII = {"obstacle": 0.1753, "target": 0.2134, "litter": 0.2134}
 DEFAULT_PATH_WIDTH = 0.8
@@ -103,6 +106,9 @@ class ExpertData:
     mdp_next: np.ndarray | None = field(default=None, repr=False)
     mdp_reach: np.ndarray | None = field(default=None, repr=False)
     mdp_terminal: np.ndarray | None = field(default=None, repr=False)
+    # the likelihood's intermediates at their last parameters: fresh in every new
+    # ExpertData (also from dataclasses.replace), not pickled; arrays are read-only once prepared
+    cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def n_obs(self) -> int:
@@ -110,6 +116,9 @@ class ExpertData:
 
     def episode_index(self) -> np.ndarray:
         return self.episode
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "cache": {}}
 
 
 def geometry_settings(meta) -> dict:
@@ -277,70 +286,23 @@ class ExpertModel:
     def spec(self, meta=None) -> ModelSpec:
         if meta is None:
             raise ModelSpecError(f"model {self.name!r} needs the log's modules to declare itself")
-        params = self.parameters_for(meta)
-        M = len(self.module_names(meta))
-        sign = np.array([module_sign(m) for m in self.module_names(meta)])
-        latent = self.latent
-        sets_cache: dict = {}
-        vonmises = self.turn_cost == "vonmises"
-
-        def unpack(theta):
-            theta = np.asarray(theta, dtype=float)
-            nu = theta[2 * M + 1] if vonmises else None
-            return theta[:M], np.log(theta[M : 2 * M]), theta[2 * M], nu
-
         tabular = self.values == "value-iteration"
-        if tabular and latent:
+        if tabular and self.latent:
             raise ModelSpecError("value-iteration module values support given active sets only")
-
-        def loglik(theta, data: ExpertData) -> float:
-            w, lg, kappa, nu = unpack(theta)
-            costurn = self.turn_utility(data.turns, nu)
-            if tabular:
-                Qunit = tabular_unit_values(data, np.exp(lg))
-                logp = np.empty(data.n_obs)
-                return kernels.expert_table_logp(
-                    w,
-                    sign,
-                    kappa,
-                    Qunit,
-                    data.tab_states,
-                    data.active,
-                    costurn,
-                    data.actions,
-                    logp,
-                )
-            if not latent:
-                logp = np.empty(data.n_obs)
-                return kernels.expert_step_logp(
-                    w, lg, sign, kappa, data.D, data.active, costurn, data.actions, logp
-                )
-            key = id(data)
-            if key not in sets_cache:
-                sets_cache.clear()
-                sets_cache[key] = self.candidate_sets(data.modules)
-            sets = sets_cache[key]
-            L = kernels.latent_episode_loglik(
-                w,
-                lg,
-                sign,
-                kappa,
-                data.D,
-                sets,
-                costurn,
-                data.actions,
-                data.episode,
-                int(data.episode.max()) + 1,
-            )
-            log_prior = np.full(len(sets), -np.log(len(sets)))
-            return kernels.latent_loglik(L, log_prior)[0]
-
+        likelihood = ExpertLikelihood(
+            sign=np.array([module_sign(m) for m in self.module_names(meta)]),
+            vonmises=self.turn_cost == "vonmises",
+            latent=self.latent,
+            tabular=tabular,
+            candidate_sets=self.candidate_sets,
+        )
         return ModelSpec(
             name=self.name,
-            parameters=params,
-            loglik=loglik,
+            parameters=self.parameters_for(meta),
+            loglik=likelihood.loglik,
             description=self.description,
             n_obs=lambda data: data.n_obs,
+            loglik_grad=likelihood.loglik_grad,
         )
 
     # -- predictions -----------------------------------------------------------
@@ -377,6 +339,93 @@ class ExpertModel:
         g = np.array([float(params[f"gamma_{m}"]) for m in modules])
         return w, g, float(params.get("kappa", 0.0))
 
+    # -- the model protocol (modfit.protocol.Model) -----------------------------
+    def simulation_values(self, task_name: str, task, params: dict) -> dict:
+        """The declared defaults for ``task``'s modules, then ``params``.
+
+        Raises
+        ------
+        ModelSpecError
+            Another task than the walkway, or a name that is not a parameter.
+        """
+        if task_name != "walkway":
+            raise ModelSpecError(f"model {self.name!r} simulates the walkway task only")
+        if self.values == "value-iteration":
+            raise ModelSpecError(
+                f"model {self.name!r} cannot be simulated yet (its value-iteration module "
+                "values are a likelihood only); simulate 'walkway-expert' instead"
+            )
+        declared = self.parameters_for(task)
+        values = {p.name: p.default for p in declared}
+        unknown = sorted(set(params) - set(values))
+        if unknown:
+            raise ModelSpecError(
+                f"model {self.name!r} has no parameter {unknown}; "
+                f"its parameters: {', '.join(p.name for p in declared)}"
+            )
+        values.update(params)
+        return values
+
+    def turn_logprobs(
+        self, values: dict, modules: tuple[str, ...], fields: dict, settings: dict
+    ) -> np.ndarray:
+        """Log-probability of each candidate turn in one scene, as the likelihood scores it.
+
+        Parameters
+        ----------
+        values : dict
+            Every parameter's value (:meth:`simulation_values`).
+        modules : tuple of str
+            The walkway's module names.
+        fields : dict
+            The scene: ``d_<module>`` and ``angle_<module>`` of each module
+            (the walkway task's ``raw_fields()``).
+        settings : dict
+            The walkway's settings (turns, step length, radii, path width).
+
+        Returns
+        -------
+        ndarray [A]
+        """
+        names = list(modules)
+        w, g, kappa = self._arrays(values, names)
+        geo = geometry_settings(SimpleNamespace(settings=settings))
+        turns = geo["turns"]
+        D = np.empty((1, len(names), len(turns)))
+        for j, m in enumerate(names):
+            D[0, j] = distances_after_turns(
+                [fields[f"d_{m}"]],
+                [fields[f"angle_{m}"]],
+                turns,
+                geo["step_len"],
+                radius=geo["radii"].get(m, 0.0),
+                path=(m == "path"),
+                half_width=geo["half_width"],
+                lookahead=geo["lookahead"],
+            )[0]
+        present = ~np.isnan(D[0, :, 0])
+        sign = np.array([module_sign(m) for m in names])
+        u = np.empty(len(turns))
+        kernels.expert_utilities(
+            w, np.log(g), sign, kappa, D, present, self.turn_utility(turns, values.get("nu")),
+            0, u,
+        )
+        return u - (u.max() + np.log(np.exp(u - u.max()).sum()))
+
+    def simulate(self, task, values: dict, n_episodes: int, seed) -> Trajectory:
+        """One expert walker in ``task`` (:func:`modfit.simulate_expert.run_expert`)."""
+        from modfit.simulate_expert import run_expert
+
+        return run_expert(task, self, values, n_episodes, seed)
+
+    def simulated_params(self, values: dict) -> dict:
+        """The parameter values of a simulation (all of them are given)."""
+        return dict(values)
+
+    def simulation_record(self, values: dict) -> None:
+        """Expert walkers have no agent settings beyond their parameters."""
+        return None
+
 
 def _add_module_mdps(data: ExpertData, frame: pd.DataFrame, geo: dict) -> None:
     """State bins of every module and each module's discretised MDP (value iteration)."""
@@ -402,23 +451,6 @@ def _add_module_mdps(data: ExpertData, frame: pd.DataFrame, geo: dict) -> None:
     data.mdp_next = np.stack(nxt)
     data.mdp_reach = np.stack(reach)
     data.mdp_terminal = np.stack(term)
-
-
-def tabular_unit_values(data: ExpertData, gamma: np.ndarray) -> np.ndarray:
-    """``Qunit[M, S, A]`` of each module's MDP at its discount (value iteration)."""
-    return np.stack(
-        [
-            kernels.unit_values(
-                data.mdp_next[m],
-                data.mdp_reach[m],
-                data.mdp_terminal[m],
-                float(gamma[m]),
-                1e-10,
-                2000,
-            )
-            for m in range(len(data.modules))
-        ]
-    )
 
 
 def _utilities(w, g, sign, kappa, D, active, costurn) -> np.ndarray:
