@@ -49,6 +49,8 @@ def tabular_unit_values_grad(
         if hit is not None and hit[0] == g and (hit[2] is not None or not with_grad):
             q, dq = hit[1], hit[2]
         else:
+            if data.mdp_next is None or data.mdp_reach is None or data.mdp_terminal is None:
+                raise ValueError("value-iteration values need the data's module MDPs")
             args = (data.mdp_next[m], data.mdp_reach[m], data.mdp_terminal[m], g)
             if with_grad:
                 q, dq = grad_kernels.unit_values_grad(*args, VI_TOL, VI_MAX_ITER)
@@ -128,6 +130,8 @@ class ExpertLikelihood:
 
     def sets_for(self, modules: tuple[str, ...]) -> np.ndarray:
         if modules not in self._sets:
+            if self.candidate_sets is None:
+                raise ValueError("a latent likelihood needs candidate_sets")
             self._sets[modules] = np.ascontiguousarray(self.candidate_sets(modules))
         return self._sets[modules]
 

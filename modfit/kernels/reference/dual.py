@@ -80,7 +80,7 @@ class Dual:
     def __eq__(self, other):
         return self.value == _value(other)
 
-    __hash__ = None
+    __hash__ = None  # type: ignore[assignment]  # unhashable, as it defines __eq__
 
     def __repr__(self) -> str:
         return f"Dual({self.value!r}, {self.grad!r})"
