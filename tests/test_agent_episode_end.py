@@ -9,7 +9,7 @@ from modfit.errors import ModelSpecError
 from modfit.formats import BehaviourLog
 from modfit.models.agent_models import recorded_episode_end
 from modfit.models.registry import get_model
-from modfit.simulate import simulate_log
+from modfit.simulation import simulate_log
 
 TASKS = ["gridworld", "foraging", "walkway", "bimanual", "bandit"]
 

@@ -16,7 +16,7 @@ from modfit.kernels.reference.agent import NUMBERS, reference_loglik
 from modfit.kernels.reference.agent_grad import reference_loglik_grad
 from modfit.kernels.reference.dual import Dual, exp, log
 from modfit.models.agent_models import AGENT_MODELS, AgentModel
-from modfit.simulate import simulate_log
+from modfit.simulation import simulate_log
 
 #: The layout of a theta that holds every setting in ``NUMBERS`` order.
 ORDER = {name: j for j, name in enumerate(NUMBERS)}
