@@ -55,6 +55,130 @@ def _as_int_seed(seq: np.random.SeedSequence) -> int:
     return int(seq.generate_state(1, dtype=np.uint32)[0])
 
 
+@dataclass
+class EpisodeBuffers:
+    """Where :class:`EpisodeRunner` writes: per-step records and per-entry statistics.
+
+    Attributes
+    ----------
+    record : tuple or None
+        ``(states, actions, reward, module_rewards, logp, raw)`` arrays of
+        :func:`modfit.kernels.episode.run_episode` with room for every step,
+        or None to keep no steps.
+    stats : tuple
+        ``(episode_module_reward [M], visits, reward_sum, reward_sq)``.
+    keep_stats : bool
+        Update the ``[M, S, A]`` statistics (``visits`` ...).
+    """
+
+    record: tuple | None
+    stats: tuple
+    keep_stats: bool
+
+    @classmethod
+    def make(cls, task, agent, n_steps: int, *, keep_stats: bool = False) -> EpisodeBuffers:
+        """Buffers for ``n_steps`` recorded steps (0: record nothing) of ``task``."""
+        K = task.n_modules
+        n_raw = len(task.raw_field_kinds)
+        record = None
+        if n_steps > 0:
+            record = (
+                np.empty((n_steps, K), dtype=np.int64), np.empty((n_steps, K), dtype=np.int64),
+                np.empty(n_steps), np.empty((n_steps, K)), np.empty(n_steps),
+                np.empty((n_steps, n_raw)),
+            )
+        shape = agent.Q.shape if keep_stats else (0, 0, 0)
+        stats = (
+            np.zeros(K), np.zeros(shape, dtype=np.int64), np.zeros(shape), np.zeros(shape),
+        )
+        return cls(record, stats, keep_stats)
+
+
+def _array_key(world: tuple) -> tuple:
+    return tuple((a.dtype.str, a.ndim, a.flags.c_contiguous, a.flags.writeable) for a in world)
+
+
+class EpisodeRunner:
+    """Plays episodes of one task with one agent in the compiled loop.
+
+    The one act -> step -> learn loop,
+    :func:`modfit.kernels.episode.run_episode`, on the task's compiled world.
+    The runner resolves the loop's compiled version once (numba's argument
+    typing costs milliseconds a call, the loop itself microseconds) and again
+    only when the world's array types change.
+
+    Parameters
+    ----------
+    task : ModularTask
+        The task.
+    agent : ModularAgent
+        The agent (its tables are updated in place).
+    adapter : SameModules or JointModule
+        How the agent's modules map onto the task's.
+    buffers : EpisodeBuffers
+        Where steps and statistics are written.
+    """
+
+    def __init__(self, task, agent, adapter, buffers: EpisodeBuffers) -> None:
+        from modfit.kernels.episode import JOINT_MODULE, SAME_MODULES, run_episode
+
+        self.task = task
+        self.buffers = buffers
+        feedback_separate = task.settings.get("feedback", "separate") == "separate"
+        probe = np.zeros(task.n_modules)
+        own_is_global = bool(np.all(adapter.own_rewards(1.0, probe, feedback_separate) == 1.0))
+        mapping = SAME_MODULES if adapter.name == "same" else JOINT_MODULE
+        record = buffers.record
+        if record is None:
+            n_raw = len(task.raw_field_kinds)
+            record = (
+                np.empty((0, 0), np.int64), np.empty((0, 0), np.int64), np.empty(0),
+                np.empty((0, 0)), np.empty(0), np.empty((0, n_raw)),
+            )
+        self._agent_args = (
+            (agent.Q, agent.R, agent.P, agent.C, agent.pend_s, agent.pend_a, agent.hp,
+             agent.gamma, agent.n_actions),
+            agent.credit, agent.terminal, agent.shared,
+        )
+        self._task_args = (
+            np.array([m.n_actions for m in task.modules], dtype=np.int64), mapping, own_is_global,
+        )
+        self._record_args = (buffers.record is not None,)
+        self._tail = (record, len(task.raw_state_fields), buffers.stats, buffers.keep_stats)
+        self._loop = run_episode
+        self._entry = None
+        self._key: tuple | None = None
+
+    def play(self, rng, agent_active, task_active, offset: int = 0) -> tuple[float, int]:
+        """Play the task's current episode (after ``reset`` and ``activate``) to its end.
+
+        Returns
+        -------
+        total : float
+            The episode's summed ``G``.
+        steps : int
+            Steps taken; step ``t`` is written to row ``offset + t``.
+        """
+        task = self.task
+        world = task.world
+        args = (
+            *self._agent_args, rng, *task.kernels, world, task.np_random,
+            np.asarray(agent_active, dtype=np.bool_), np.asarray(task_active, dtype=np.bool_),
+            *self._task_args, task.episode_len - task.t, *self._record_args, int(offset),
+            *self._tail,
+        )
+        key = _array_key(world)
+        if self._entry is None or key != self._key:
+            total, steps, ended = self._loop(*args)
+            signature = tuple(self._loop.typeof_pyval(a) for a in args)
+            self._entry = self._loop.overloads[signature].entry_point
+            self._key = key
+        else:
+            total, steps, ended = self._entry(*args)
+        task.advance(steps, ended)
+        return float(total), int(steps)
+
+
 def run_agent(
     task,
     config: AgentConfig,
@@ -70,7 +194,7 @@ def run_agent(
     Parameters
     ----------
     task : ModularTask
-        A Gymnasium-shaped modular task.
+        A modular task (a ``gymnasium.Env`` with compiled kernels).
     config : AgentConfig
         The agent's settings.
     n_episodes : int
@@ -85,6 +209,13 @@ def run_agent(
         ``on_episode(episode, agent, summary)`` after each episode, with
         ``summary`` a dict of the episode's total and per-module rewards, the
         active mask and the relevant mask.
+
+    Notes
+    -----
+    Each episode's steps run in :class:`EpisodeRunner` (compiled). Episode
+    starts stay here: ``task.reset`` (the task seeded once, at the first
+    reset, from the first child seed), the agent's scheduler (eq. 13) and
+    ``task.activate``.
     """
     adapter = adapter or SameModules()
     seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
@@ -92,18 +223,13 @@ def run_agent(
     rng = np.random.default_rng(agent_seq)
     modules, shared = adapter.agent_modules(task.modules, task.shared_actions)
     agent = ModularAgent(config, modules, shared)
-    feedback_separate = task.settings.get("feedback", "separate") == "separate"
 
     M = len(task.modules)
     cap = n_episodes * task.episode_len if record else 0
+    buffers = EpisodeBuffers.make(task, agent, cap)
+    runner = EpisodeRunner(task, agent, adapter, buffers)
     episode = np.empty(cap, dtype=np.int64)
     active_log = np.empty((cap, M), dtype=bool)
-    states_log = np.empty((cap, M), dtype=np.int64)
-    actions_log = np.empty((cap, M), dtype=np.int64)
-    reward_log = np.empty(cap)
-    own_log = np.empty((cap, M))
-    logp_log = np.empty(cap)
-    raw: dict[str, list] = {}
     t_all = 0
 
     for e in range(n_episodes):
@@ -113,56 +239,42 @@ def run_agent(
         )
         task_active = agent_active if adapter.name == "same" else np.ones(M, dtype=bool)
         task.activate(task_active)
-        ep_reward = 0.0
-        ep_module = np.zeros(M)
-        for t in range(task.episode_len):
-            agent_obs = adapter.agent_obs(obs)
-            agent_actions, logp = agent.act(agent_obs, agent_active, rng)
-            step_arg, logged_actions = adapter.task_action(agent_actions, task_active, shared)
-            next_obs, G, terminated, truncated, step_info = task.step(step_arg)
-            last = bool(terminated or truncated or t == task.episode_len - 1)
-            module_rewards = np.asarray(step_info["module_rewards"], dtype=float)
-            own = adapter.own_rewards(G, module_rewards, feedback_separate)
-            agent.learn(agent_obs, agent_actions, agent_active, G, own, last)
-            ep_reward += G
-            ep_module += module_rewards
-            if record:
-                episode[t_all] = e
-                active_log[t_all] = task_active
-                states_log[t_all] = np.where(task_active, obs, -1)
-                actions_log[t_all] = np.where(task_active, logged_actions, -1)
-                reward_log[t_all] = G
-                own_log[t_all] = module_rewards
-                logp_log[t_all] = logp
-                for key, value in step_info.get("raw", {}).items():
-                    raw.setdefault(key, []).append(value)
-                t_all += 1
-            obs = next_obs
-            if last:
-                break
+        ep_reward, steps = runner.play(rng, agent_active, task_active, t_all)
+        if record:
+            episode[t_all : t_all + steps] = e
+            active_log[t_all : t_all + steps] = task_active
+            t_all += steps
         if on_episode is not None:
             on_episode(
                 e,
                 agent,
                 {
                     "reward": ep_reward,
-                    "module_rewards": ep_module,
+                    "module_rewards": buffers.stats[0].copy(),
                     "active": task_active,
                     "relevant": np.asarray(info["relevant"], dtype=bool),
-                    "steps": t + 1,
+                    "steps": steps,
                 },
             )
 
+    if buffers.record is None:
+        states = actions = np.empty((0, M), dtype=np.int64)
+        reward, own, logp, raw_rows = np.empty(0), np.empty((0, M)), np.empty(0), None
+    else:
+        states, actions, reward, own, logp, raw_rows = (a[:t_all] for a in buffers.record)
     data = ReplayData(
         episode=episode[:t_all],
         active=active_log[:t_all],
-        states=states_log[:t_all],
-        actions=actions_log[:t_all],
-        reward=reward_log[:t_all],
-        module_rewards=own_log[:t_all],
+        states=states,
+        actions=actions,
+        reward=reward,
+        module_rewards=own,
     )
-    raw_arrays = {k: np.asarray(v) for k, v in raw.items()}
-    return Trajectory(data=data, logp=logp_log[:t_all], raw=raw_arrays, agent=agent)
+    raw_arrays = {}
+    if raw_rows is not None:
+        for f, (name, kind) in enumerate(task.raw_field_kinds):
+            raw_arrays[name] = raw_rows[:, f].astype({"f": float, "i": np.int64, "b": bool}[kind])
+    return Trajectory(data=data, logp=logp, raw=raw_arrays, agent=agent)
 
 
 def _agent_info(info: dict, adapter) -> dict:

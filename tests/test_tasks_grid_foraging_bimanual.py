@@ -8,9 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from modfit.errors import UserError
-from modfit.tasks import bandit as bandit_mod
-from modfit.tasks import foraging as foraging_mod
-from modfit.tasks import gridworld as grid_mod
+from modfit.kernels.reference.tasks.payoff import reflect as reference_reflect
 from modfit.tasks.bandit import BanditTask, reflect
 from modfit.tasks.bimanual import BimanualTask
 from modfit.tasks.foraging import ABSENT, ForagingTask, chase, move_agent
@@ -178,7 +176,7 @@ def test_episodes_truncate_at_episode_len_and_need_reset():
 
 # ----------------------------------------------------------------- foraging
 def place(task, agent, objects, modules=None):
-    task._agent = agent
+    task._ints[0] = agent
     task._objects[:] = objects
     if modules is not None:
         task._object_module[:] = modules
@@ -186,16 +184,16 @@ def place(task, agent, objects, modules=None):
 
 def test_foraging_eight_moves_and_edges():
     centre = cell(2, 2)
-    neighbours = {move_agent(centre, a, foraging_mod.MOVES) for a in range(8)}
+    neighbours = {move_agent(centre, a) for a in range(8)}
     assert neighbours == {cell(1 + r, 1 + c) for r in range(3) for c in range(3)} - {centre}
-    assert move_agent(centre, 1, foraging_mod.MOVES) == cell(1, 3)  # NE
+    assert move_agent(centre, 1) == cell(1, 3)  # NE
     # top-left corner: N, NE, SW, W, NW leave the grid -> stay
     for a in (0, 1, 5, 6, 7):
-        assert move_agent(cell(0, 0), a, foraging_mod.MOVES) == cell(0, 0)
-    assert move_agent(cell(0, 0), 3, foraging_mod.MOVES) == cell(1, 1)
+        assert move_agent(cell(0, 0), a) == cell(0, 0)
+    assert move_agent(cell(0, 0), 3) == cell(1, 1)
     # on the top edge, NE is off the grid as a whole: no sliding along the edge
-    assert move_agent(cell(0, 2), 1, foraging_mod.MOVES) == cell(0, 2)
-    assert move_agent(cell(4, 4), 4, foraging_mod.MOVES) == cell(4, 4)
+    assert move_agent(cell(0, 2), 1) == cell(0, 2)
+    assert move_agent(cell(4, 4), 4) == cell(4, 4)
 
 
 def test_foraging_absent_state_and_relevant():
@@ -304,7 +302,7 @@ def test_reflect_stays_in_bounds(x, lo, w):
     hi = lo + w
     y = reflect(x, lo, hi)
     assert lo - 1e-12 <= y <= hi + 1e-12
-    assert y == pytest.approx(reflect.py_func(x, lo, hi))
+    assert y == pytest.approx(reference_reflect(x, lo, hi))
     if lo <= x <= hi:
         assert y == pytest.approx(x)
 
@@ -363,29 +361,7 @@ def test_bandit_fixed_probabilities_and_module_mdp():
         BanditTask(probs=(0.1, 0.9))  # outside the walk's bounds
 
 
-# ------------------------------------------------- compiled == reference, seeds
-@pytest.mark.parametrize(
-    ("make", "module", "kernel"),
-    [
-        (GridworldTask, grid_mod, "grid_transition"),
-        (ForagingTask, foraging_mod, "forage_transition"),
-        (BimanualTask, bandit_mod, "drift_payoff_step"),
-        (BanditTask, bandit_mod, "drift_payoff_step"),
-    ],
-)
-def test_compiled_and_reference_trajectories_agree(make, module, kernel, monkeypatch):
-    compiled = rollout(make(), 11, 120)
-    monkeypatch.setattr(module, kernel, getattr(module, kernel).py_func)
-    if module is bandit_mod:
-        import modfit.tasks.bimanual as bim
-
-        monkeypatch.setattr(bim, kernel, getattr(module, kernel))
-    reference = rollout(make(), 11, 120)
-    assert len(compiled) == len(reference)
-    for x, y in zip(compiled, reference, strict=True):
-        np.testing.assert_array_equal(x, y)
-
-
+# ------------------------------------------------------------------ seeds
 @pytest.mark.parametrize("name", ["gridworld", "foraging", "bimanual", "bandit"])
 def test_same_seed_same_trajectory(name):
     a = rollout(make_task(name), 7, 80)
@@ -444,10 +420,15 @@ def test_registry_errors_list_what_exists():
         make_task("gridworld", min_active=8, max_active=7)
 
 
-def test_registry_walkway_is_lazy():
-    try:
-        task = make_task("walkway")
-    except UserError as exc:  # walkway.py not written yet
-        assert "walkway" in str(exc)
-    else:
-        assert task.modules
+def test_registry_imports_a_task_only_when_asked():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from modfit.tasks.registry import make_task; "
+        "assert 'modfit.tasks.walkway' not in sys.modules; "
+        "t = make_task('walkway'); assert 'modfit.tasks.walkway' in sys.modules; "
+        "print(len(t.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "3"

@@ -6,8 +6,8 @@ Gaussian random-walk step of s.d. ``drift_sd``, reflected into
 block of ``n_trials`` trials is one episode; every ``reset`` starts a block
 with probabilities ``probs`` (if given) or drawn uniformly in the bounds.
 
-Useful for the single-module Q-learner; the drift kernel is shared with the
-bimanual task.
+Useful for the single-module Q-learner; the drift kernels
+(:mod:`modfit.kernels.tasks.payoff`) are shared with the bimanual task.
 """
 
 from __future__ import annotations
@@ -15,61 +15,17 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
-import numba
 import numpy as np
 
 from modfit.agent.spec import ModuleSpec
-from modfit.tasks.base import ModularTask, TaskSettingError, check_range
+from modfit.kernels.tasks import payoff as payoff_kernels
+from modfit.kernels.tasks.payoff import drift_payoff_step, reflect
+from modfit.tasks.base import ModularTask, TaskKernels, TaskSettingError, check_range
 
+__all__ = ["PAYOFF_KERNELS", "BanditTask", "check_walk", "drift_payoff_step", "reflect"]
 
-@numba.njit(cache=True)
-def reflect(x: float, lo: float, hi: float) -> float:
-    """Reflect ``x`` into ``[lo, hi]`` (repeatedly, as a mirror at each bound)."""
-    w = hi - lo
-    if w <= 0.0:
-        return lo
-    y = (x - lo) % (2.0 * w)
-    if y > w:
-        y = 2.0 * w - y
-    return lo + y
-
-
-@numba.njit(cache=True)
-def drift_payoff_step(
-    rng: np.random.Generator,
-    probs: np.ndarray,
-    chosen: np.ndarray,
-    payoffs: np.ndarray,
-    sd: float,
-    lo: float,
-    hi: float,
-) -> None:
-    """Pay the chosen arms, then let every arm's probability drift.
-
-    Parameters
-    ----------
-    rng : numpy.random.Generator
-        The task's generator.
-    probs : float64 [K]
-        Payoff probabilities, updated in place by the reflected walk.
-    chosen : int64 [J]
-        Arm chosen by each of J choosers (-1: none, pays 0, draws nothing).
-    payoffs : float64 [J]
-        Output: 1.0 or 0.0 per chooser, drawn with the probabilities before
-        the drift.
-    sd : float
-        Random-walk step s.d.; 0 keeps the probabilities fixed (and draws no
-        normals).
-    lo, hi : float
-        Reflecting bounds.
-    """
-    for j in range(chosen.shape[0]):
-        payoffs[j] = 0.0
-        if chosen[j] >= 0 and rng.random() < probs[chosen[j]]:
-            payoffs[j] = 1.0
-    if sd > 0.0:
-        for i in range(probs.shape[0]):
-            probs[i] = reflect(probs[i] + sd * rng.normal(), lo, hi)
+#: The compiled kernels of drifting payoffs (shared with the bimanual task).
+PAYOFF_KERNELS = TaskKernels(payoff_kernels.observe, payoff_kernels.step, payoff_kernels.raw_state)
 
 
 def check_walk(drift_sd: float, p_low: float, p_high: float) -> None:
@@ -104,6 +60,7 @@ class BanditTask(ModularTask):
     """
 
     metadata: ClassVar[dict[str, Any]] = {
+        "render_modes": [],
         "paper": "k-armed Bernoulli bandit with restless (drifting) arms",
         "chapter_settings": {},
         "modfit_defaults": {
@@ -119,6 +76,8 @@ class BanditTask(ModularTask):
     shared_actions = True
     feedback = "separate"
     gamma = 0.0
+    kernels = PAYOFF_KERNELS
+    raw_step_fields = payoff_kernels.RAW_STEP
 
     def __init__(
         self,
@@ -159,8 +118,11 @@ class BanditTask(ModularTask):
         }
         self.modules = (ModuleSpec("choice", 1, self.n_arms),)
         self._p = np.zeros(self.n_arms, dtype=np.float64)
-        self._chosen = np.zeros(1, dtype=np.int64)
-        self._payoff = np.zeros(1, dtype=np.float64)
+        self._world = (
+            self._p, np.zeros(1, dtype=np.int64),
+            np.array([self.drift_sd, self.p_low, self.p_high]),
+        )
+        self.raw_state_fields = tuple((f"p{i}", "f") for i in range(self.n_arms))
 
     @property
     def n_trials(self) -> int:
@@ -180,26 +142,11 @@ class BanditTask(ModularTask):
         else:
             self._p[:] = rng.uniform(self.p_low, self.p_high, size=self.n_arms)
 
-    def _transition(self, action: int | np.ndarray) -> np.ndarray:
-        assert self._active is not None
-        self._chosen[0] = int(action) if self._active[0] else -1
-        drift_payoff_step(
-            self.np_random, self._p, self._chosen, self._payoff,
-            self.drift_sd, self.p_low, self.p_high,
-        )
-        return self._payoff.copy()
-
-    def _obs(self) -> np.ndarray:
-        return np.zeros(1, dtype=np.int64)
-
     def _relevant(self) -> np.ndarray:
         return np.ones(1, dtype=bool)
 
     def _given_active(self) -> np.ndarray:
         return np.ones(1, dtype=bool)
-
-    def _raw(self) -> dict[str, float | int]:
-        return {f"p{i}": float(v) for i, v in enumerate(self._p)}
 
     def module_mdp(self, i: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """The one-state MDP at the current probabilities: ``P`` ones, ``R[0] = p``.

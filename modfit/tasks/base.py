@@ -1,31 +1,55 @@
 """The parts every modfit task shares: seeding, the active set, action checks.
 
-A task has Gymnasium's shape (``reset`` / ``step``) plus the modular extras of
-``docs/architecture.md`` ("Tasks"): ``modules``, ``shared_actions``,
-``episode_len``, ``metadata``, ``settings``, ``activate`` and the ``info``
-keys ``relevant``, ``given_active``, ``module_rewards`` and ``raw``.
+Every task is a ``gymnasium.Env`` (``reset`` / ``step``, ``observation_space``
+and ``action_space``) plus the modular extras of ``docs/architecture.md``
+("Tasks"): ``modules``, ``shared_actions``, ``episode_len``, ``metadata``,
+``settings``, ``activate`` and the ``info`` keys ``relevant``,
+``given_active``, ``module_rewards`` and ``raw``.
 
-Subclasses implement ``_reset_world(restart)`` (place the world at the
-start of an episode) and ``_transition(actions)`` (one step of the world for
-the checked actions; returns every module's own reward), plus ``_obs()``,
-``_relevant()``, ``_given_active()`` and ``_raw()``.
+A task's world is a tuple of arrays (``_world``) moved by the compiled
+kernels of :mod:`modfit.kernels.tasks` (class attribute ``kernels``):
+``step`` here and :func:`modfit.kernels.episode.run_episode` call the same
+functions on the same arrays. Subclasses implement ``_reset_world(restart)``
+(place the world at the start of an episode, drawing from ``np_random``),
+``_relevant()`` and ``_given_active()``, and declare ``raw_state_fields``
+and ``raw_step_fields``.
 """
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
+import gymnasium
 import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
 
 from modfit.agent.spec import ModuleSpec
 from modfit.errors import UserError
+
+
+class TaskKernels(NamedTuple):
+    """A task's compiled ``observe``, ``step`` and ``raw_state`` (:mod:`modfit.kernels.tasks`)."""
+
+    observe: Any
+    step: Any
+    raw_state: Any
+
+
+def raw_value(value: float, kind: str) -> float | int | bool:
+    """A raw field's value as its kind: ``"f"`` float, ``"i"`` int, ``"b"`` bool."""
+    if kind == "i":
+        return int(value)
+    if kind == "b":
+        return bool(value)
+    return float(value)
 
 
 class TaskSettingError(UserError, ValueError):
     """A task setting with a value the task cannot use."""
 
 
-class ModularTask:
+class ModularTask(gymnasium.Env):
     """Base class of the modular tasks.
 
     Attributes
@@ -52,15 +76,26 @@ class ModularTask:
         ``modfit_defaults`` (values the source leaves open, chosen by modfit).
     settings : dict
         This instance's settings, for the log metadata.
-    np_random : numpy.random.Generator or None
+    np_random : numpy.random.Generator
         The task's only random generator, created by ``reset``.
+    observation_space : gymnasium.spaces.MultiDiscrete
+        One state per module (``n_states`` of each).
+    action_space : gymnasium.spaces.Discrete or MultiDiscrete
+        The shared action, or one action per module (an inactive module's
+        entry is ignored; -1 is accepted for it too).
     """
 
     metadata: ClassVar[dict[str, Any]] = {
+        "render_modes": [],
         "paper": "",
         "chapter_settings": {},
         "modfit_defaults": {},
     }
+    kernels: ClassVar[TaskKernels]
+    #: ``(name, kind)`` of the raw fields of a state (before a step) and of what a
+    #: step did; kinds ``"f"`` float, ``"i"`` int, ``"b"`` bool.
+    raw_state_fields: tuple[tuple[str, str], ...] = ()
+    raw_step_fields: tuple[tuple[str, str], ...] = ()
     modules: tuple[ModuleSpec, ...]
     shared_actions: bool
     episode_len: int
@@ -69,11 +104,42 @@ class ModularTask:
     settings: dict[str, Any]
 
     def __init__(self) -> None:
-        self.np_random: np.random.Generator | None = None
         self._active: np.ndarray | None = None
+        self._world: tuple = ()
         self._t = 0
         self._episode = -1
         self._needs_reset = True
+        self._spaces: tuple[spaces.Space, spaces.Space] | None = None
+
+    # --------------------------------------------------------------- spaces
+    def _make_spaces(self) -> tuple[spaces.Space, spaces.Space]:
+        if self._spaces is None:
+            obs = spaces.MultiDiscrete([m.n_states for m in self.modules], dtype=np.int64)
+            if self.shared_actions:
+                act: spaces.Space = spaces.Discrete(self.modules[0].n_actions)
+            else:
+                act = spaces.MultiDiscrete([m.n_actions for m in self.modules], dtype=np.int64)
+            self._spaces = (obs, act)
+        return self._spaces
+
+    @property
+    def observation_space(self) -> spaces.Space:  # type: ignore[override]
+        """``MultiDiscrete`` of the modules' state counts."""
+        return self._make_spaces()[0]
+
+    @property
+    def action_space(self) -> spaces.Space:  # type: ignore[override]
+        """``Discrete`` (shared action) or ``MultiDiscrete`` (one per module)."""
+        return self._make_spaces()[1]
+
+    @property
+    def raw_field_kinds(self) -> tuple[tuple[str, str], ...]:
+        """``(name, kind)`` of a step's raw fields: the state's (before the step), the step's."""
+        return tuple(self.raw_state_fields) + tuple(self.raw_step_fields)
+
+    def raw_fields(self) -> dict[str, float | int | bool]:
+        """The raw fields of the current state (``info["raw"]`` before the next step)."""
+        return self._raw()
 
     # ------------------------------------------------------------------ info
     @property
@@ -129,8 +195,8 @@ class ModularTask:
                 f"{type(self).__name__}.reset: unknown options {sorted(options)}; "
                 "known: ['restart']"
             )
-        if seed is not None or self.np_random is None:
-            self.np_random = np.random.default_rng(seed)
+        if seed is not None or self._np_random is None:
+            self._np_random, self._np_random_seed = seeding.np_random(seed)
             restart = True
         if self._episode < 0:
             restart = True
@@ -192,7 +258,8 @@ class ModularTask:
         reward : float
             ``G``, the sum of the active modules' own rewards.
         terminated : bool
-            Always False: no task here has terminal states.
+            True when the step reached a terminal state (the walkway's end;
+            the other tasks have none).
         truncated : bool
             True at the episode's ``episode_len``-th step.
         info : dict
@@ -201,26 +268,56 @@ class ModularTask:
         """
         self._require_reset()
         checked = self._check_action(action)
-        raw = self._raw()
-        module_rewards = np.asarray(self._transition(checked), dtype=np.float64)
         assert self._active is not None
+        if self.shared_actions:
+            actions = np.full(self.n_modules, checked, dtype=np.int64)
+        else:
+            actions = np.asarray(checked, dtype=np.int64)
+        raw = self._raw()
+        module_rewards = np.zeros(self.n_modules, dtype=np.float64)
+        after = np.zeros(len(self.raw_step_fields), dtype=np.float64)
+        terminated = bool(
+            self.kernels.step(
+                self._world, actions, self._active, self._t, self._np_random, module_rewards,
+                after,
+            )
+        )
         reward = float(module_rewards[self._active].sum())
         self._t += 1
         truncated = self._t >= self.episode_len
-        if truncated:
+        if terminated or truncated:
             self._needs_reset = True
-        raw.update(self._raw_after())
+        for (name, kind), value in zip(self.raw_step_fields, after, strict=True):
+            raw[name] = raw_value(value, kind)
         info = {
             "relevant": self._relevant(),
             "given_active": self._given_active(),
             "module_rewards": module_rewards,
             "raw": raw,
         }
-        return self._obs(), reward, False, truncated, info
+        return self._obs(), reward, terminated, truncated, info
+
+    def advance(self, steps: int, ended: bool) -> None:
+        """Account for ``steps`` steps taken on ``_world`` by the compiled episode loop.
+
+        :func:`modfit.kernels.episode.run_episode` moves the world arrays in
+        place; this keeps the step count (and the need for a ``reset`` once
+        the episode ``ended``) as ``step`` would have.
+        """
+        self._require_reset()
+        self._t += int(steps)
+        if ended or self._t >= self.episode_len:
+            self._needs_reset = True
+
+    @property
+    def world(self) -> tuple:
+        """The world's arrays, as the compiled kernels take them (moved in place)."""
+        self._require_reset()
+        return self._world
 
     # --------------------------------------------------------------- helpers
     def _require_reset(self) -> None:
-        if self._needs_reset or self.np_random is None or self._active is None:
+        if self._needs_reset or self._np_random is None or self._active is None:
             raise RuntimeError(
                 f"{type(self).__name__}: call reset() first (at the start and after truncation)"
             )
@@ -270,14 +367,20 @@ class ModularTask:
                 )
         return a
 
+    def _obs(self) -> np.ndarray:
+        obs = np.empty(self.n_modules, dtype=np.int64)
+        self.kernels.observe(self._world, obs)
+        return obs
+
+    def _raw(self) -> dict[str, float | int | bool]:
+        """Raw fields of the current state (before a step, and at reset)."""
+        fields = self.raw_state_fields
+        values = np.zeros(len(fields), dtype=np.float64)
+        self.kernels.raw_state(self._world, self._t, values)
+        return {name: raw_value(v, kind) for (name, kind), v in zip(fields, values, strict=True)}
+
     # ------------------------------------------------- for subclasses to fill
     def _reset_world(self, restart: bool) -> None:
-        raise NotImplementedError
-
-    def _transition(self, action: int | np.ndarray) -> np.ndarray:
-        raise NotImplementedError
-
-    def _obs(self) -> np.ndarray:
         raise NotImplementedError
 
     def _relevant(self) -> np.ndarray:
@@ -285,14 +388,6 @@ class ModularTask:
 
     def _given_active(self) -> np.ndarray | None:
         return None
-
-    def _raw(self) -> dict[str, float | int]:
-        """Raw fields read before the step (and at reset)."""
-        return {}
-
-    def _raw_after(self) -> dict[str, float | int]:
-        """Raw fields read after the step's transition."""
-        return {}
 
 
 def check_choice(name: str, value: Any, choices: tuple[Any, ...]) -> None:

@@ -27,7 +27,8 @@ from typing import Any, ClassVar
 import numpy as np
 
 from modfit.agent.spec import ModuleSpec
-from modfit.tasks.bandit import check_walk, drift_payoff_step
+from modfit.kernels.tasks import payoff as payoff_kernels
+from modfit.tasks.bandit import PAYOFF_KERNELS, check_walk
 from modfit.tasks.base import ModularTask, check_choice, check_range
 
 OPTION_NAMES = ("p_left0", "p_left1", "p_right0", "p_right1")
@@ -51,6 +52,7 @@ class BimanualTask(ModularTask):
     """
 
     metadata: ClassVar[dict[str, Any]] = {
+        "render_modes": [],
         "paper": "Gershman, Pesaran & Daw (2009) J. Neurosci. 29:13524",
         "chapter_settings": {
             "hands": 2,
@@ -70,6 +72,9 @@ class BimanualTask(ModularTask):
     }
     shared_actions = False
     gamma = 0.0
+    kernels = PAYOFF_KERNELS
+    raw_state_fields = tuple((name, "f") for name in OPTION_NAMES)
+    raw_step_fields = payoff_kernels.RAW_STEP
 
     def __init__(
         self,
@@ -97,8 +102,11 @@ class BimanualTask(ModularTask):
         }
         self.modules = (ModuleSpec("left", 1, 2), ModuleSpec("right", 1, 2))
         self._p = np.zeros(4, dtype=np.float64)
-        self._chosen = np.zeros(2, dtype=np.int64)
-        self._payoff = np.zeros(2, dtype=np.float64)
+        # hand j's option a is option 2 * j + a
+        self._world = (
+            self._p, np.array([0, 2], dtype=np.int64),
+            np.array([self.drift_sd, self.p_low, self.p_high]),
+        )
 
     @property
     def n_trials(self) -> int:
@@ -115,28 +123,11 @@ class BimanualTask(ModularTask):
         assert rng is not None
         self._p[:] = rng.uniform(self.p_low, self.p_high, size=4)
 
-    def _transition(self, action: int | np.ndarray) -> np.ndarray:
-        assert self._active is not None
-        a = np.asarray(action)
-        self._chosen[0] = a[0] if self._active[0] else -1
-        self._chosen[1] = 2 + a[1] if self._active[1] else -1
-        drift_payoff_step(
-            self.np_random, self._p, self._chosen, self._payoff,
-            self.drift_sd, self.p_low, self.p_high,
-        )
-        return self._payoff.copy()
-
-    def _obs(self) -> np.ndarray:
-        return np.zeros(2, dtype=np.int64)
-
     def _relevant(self) -> np.ndarray:
         return np.ones(2, dtype=bool)
 
     def _given_active(self) -> np.ndarray:
         return np.ones(2, dtype=bool)
-
-    def _raw(self) -> dict[str, float | int]:
-        return {k: float(v) for k, v in zip(OPTION_NAMES, self._p, strict=True)}
 
     def module_mdp(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Hand ``i``'s one-state MDP at the current probabilities.

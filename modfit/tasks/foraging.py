@@ -31,151 +31,38 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
-import numba
 import numpy as np
 
 from modfit.agent.spec import ModuleSpec
-from modfit.tasks.base import ModularTask, check_range
-
-SIZE = 5
-N_CELLS = SIZE * SIZE
-N_PAIR_STATES = N_CELLS * N_CELLS
-ABSENT = N_PAIR_STATES  # state index of a module whose object is absent
-#: Row and column change of the 8 moves, in action order N, NE, E, SE, S, SW, W, NW.
-MOVES = np.array(
-    [[-1, 0], [-1, 1], [0, 1], [1, 1], [1, 0], [1, -1], [0, -1], [-1, -1]], dtype=np.int64
+from modfit.kernels.tasks import foraging as forage_kernels
+from modfit.kernels.tasks.foraging import (
+    ABSENT,
+    MOVES,
+    N_CELLS,
+    N_PAIR_STATES,
+    SIZE,
+    chase,
+    chebyshev,
+    forage_transition,
+    move_agent,
 )
+from modfit.tasks.base import ModularTask, TaskKernels, check_range
+
+__all__ = [
+    "ABSENT",
+    "ACTION_NAMES",
+    "MOVES",
+    "N_CELLS",
+    "N_PAIR_STATES",
+    "SIZE",
+    "ForagingTask",
+    "chase",
+    "chebyshev",
+    "forage_transition",
+    "move_agent",
+]
+
 ACTION_NAMES = ("N", "NE", "E", "SE", "S", "SW", "W", "NW")
-
-
-@numba.njit(cache=True)
-def move_agent(agent: int, action: int, moves: np.ndarray) -> int:
-    """The agent's cell after ``action``; a move off the grid leaves it in place."""
-    r = agent // 5 + moves[action, 0]
-    c = agent % 5 + moves[action, 1]
-    if r < 0 or r >= 5 or c < 0 or c >= 5:
-        return agent
-    return r * 5 + c
-
-
-@numba.njit(cache=True)
-def chase(pred: int, agent: int) -> int:
-    """The predator's cell after one step toward ``agent``.
-
-    Along the axis with the larger difference; diagonally when the
-    differences are equal; no move when already on the agent's cell.
-    """
-    pr = pred // 5
-    pc = pred % 5
-    dr = agent // 5 - pr
-    dc = agent % 5 - pc
-    sr = 0
-    sc = 0
-    if dr > 0:
-        sr = 1
-    elif dr < 0:
-        sr = -1
-    if dc > 0:
-        sc = 1
-    elif dc < 0:
-        sc = -1
-    if abs(dr) > abs(dc):
-        sc = 0
-    elif abs(dc) > abs(dr):
-        sr = 0
-    return (pr + sr) * 5 + (pc + sc)
-
-
-@numba.njit(cache=True)
-def chebyshev(a: int, b: int) -> int:
-    """Chebyshev (king-move) distance between two cells."""
-    return max(abs(a // 5 - b // 5), abs(a % 5 - b % 5))
-
-
-@numba.njit(cache=True)
-def forage_transition(
-    rng: np.random.Generator,
-    agent: int,
-    objects: np.ndarray,
-    is_pred: np.ndarray,
-    action: int,
-    move_pred: bool,
-    food_reward: float,
-    safe_reward: float,
-    respawn_dist: int,
-    moves: np.ndarray,
-    rewards: np.ndarray,
-) -> int:
-    """One step of the foraging world.
-
-    Parameters
-    ----------
-    rng : numpy.random.Generator
-        The task's generator (respawn cells).
-    agent : int
-        The agent's cell before the step.
-    objects : int64 [K]
-        The present objects' cells, updated in place.
-    is_pred : bool [K]
-        True for predators, False for foods.
-    action : int
-        The agent's move (0..7).
-    move_pred : bool
-        Whether the predators move on this step.
-    food_reward, safe_reward : float
-        Reward of eating a food; of a step without collision with a predator.
-    respawn_dist : int
-        A predator that caught the agent reappears at least this Chebyshev
-        distance away from it.
-    moves : int64 [8, 2]
-        Row and column change of each move.
-    rewards : float64 [K]
-        Output: each present object's module reward.
-
-    Returns
-    -------
-    int
-        The agent's new cell.
-    """
-    k_obj = objects.shape[0]
-    agent = move_agent(agent, action, moves)
-    if move_pred:
-        for k in range(k_obj):
-            if is_pred[k]:
-                objects[k] = chase(objects[k], agent)
-    cand = np.empty(25, dtype=np.int64)
-    for k in range(k_obj):
-        rewards[k] = 0.0
-        if is_pred[k] or objects[k] != agent:
-            continue
-        rewards[k] = food_reward
-        n = 0
-        for c in range(25):
-            free = c != agent
-            for j in range(k_obj):
-                if j != k and objects[j] == c:
-                    free = False
-            if free:
-                cand[n] = c
-                n += 1
-        objects[k] = cand[int(rng.random() * n)]
-    for k in range(k_obj):
-        if not is_pred[k]:
-            continue
-        if objects[k] != agent:
-            rewards[k] = safe_reward
-            continue
-        n = 0
-        for c in range(25):
-            free = chebyshev(c, agent) >= respawn_dist
-            for j in range(k_obj):
-                if not is_pred[j] and objects[j] == c:
-                    free = False
-            if free:
-                cand[n] = c
-                n += 1
-        objects[k] = cand[int(rng.random() * n)]
-    return agent
 
 
 class ForagingTask(ModularTask):
@@ -205,6 +92,7 @@ class ForagingTask(ModularTask):
     """
 
     metadata: ClassVar[dict[str, Any]] = {
+        "render_modes": [],
         "paper": "Rothkopf & Ballard (2013) sec. 6.2, after Singh & Cohn (1998)",
         "chapter_settings": {
             "grid": "5x5",
@@ -231,6 +119,8 @@ class ForagingTask(ModularTask):
         },
     }
     shared_actions = True
+    kernels = TaskKernels(forage_kernels.observe, forage_kernels.step, forage_kernels.raw_state)
+    raw_step_fields = forage_kernels.RAW_STEP
 
     def __init__(
         self,
@@ -285,11 +175,16 @@ class ForagingTask(ModularTask):
             ]
         )
         k = self.n_foods + self.n_predators
-        self._agent = 0
+        # agent cell, predator period, respawn distance
+        self._ints = np.array([0, self.predator_period, self.predator_respawn_dist], np.int64)
         self._objects = np.zeros(k, dtype=np.int64)  # cells of the present objects
         self._object_module = np.zeros(k, dtype=np.int64)  # their module indices
         self._is_pred = np.array([False] * self.n_foods + [True] * self.n_predators)
-        self._rewards = np.zeros(k, dtype=np.float64)
+        self._world = (
+            self._ints, self._objects, self._is_pred, self._object_module,
+            np.array([self.food_reward, self.safe_reward]),
+        )
+        self.raw_state_fields = forage_kernels.raw_state_fields(k)
         self._mdp_cache: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
     def is_predator(self, i: int) -> bool:
@@ -306,48 +201,13 @@ class ForagingTask(ModularTask):
         )
         self._object_module[:] = np.concatenate([np.sort(foods), np.sort(preds)])
         cells = rng.choice(N_CELLS, size=len(self._objects) + 1, replace=False)
-        self._agent = int(cells[0])
+        self._ints[0] = cells[0]
         self._objects[:] = cells[1:]
-
-    def _transition(self, action: int | np.ndarray) -> np.ndarray:
-        rng = self.np_random
-        move_pred = (self._t + 1) % self.predator_period == 0
-        self._agent = forage_transition(
-            rng,
-            self._agent,
-            self._objects,
-            self._is_pred,
-            int(action),
-            move_pred,
-            self.food_reward,
-            self.safe_reward,
-            self.predator_respawn_dist,
-            MOVES,
-            self._rewards,
-        )
-        out = np.zeros(self.n_modules, dtype=np.float64)
-        out[self._object_module] = self._rewards
-        return out
-
-    def _obs(self) -> np.ndarray:
-        obs = np.full(self.n_modules, ABSENT, dtype=np.int64)
-        obs[self._object_module] = self._agent * N_CELLS + self._objects
-        return obs
 
     def _relevant(self) -> np.ndarray:
         rel = np.zeros(self.n_modules, dtype=bool)
         rel[self._object_module] = True
         return rel
-
-    def _raw(self) -> dict[str, float | int]:
-        raw: dict[str, float | int] = {
-            "agent_cell": int(self._agent),
-            "predator_moves": int((self._t + 1) % self.predator_period == 0),
-        }
-        for k in range(len(self._objects)):
-            raw[f"object{k}_module"] = int(self._object_module[k])
-            raw[f"object{k}_cell"] = int(self._objects[k])
-        return raw
 
     # ------------------------------------------------------------ module MDP
     def module_mdp(self, i: int) -> tuple[np.ndarray, np.ndarray]:
@@ -385,7 +245,7 @@ class ForagingTask(ModularTask):
             for f in range(N_CELLS):
                 s = a_cell * N_CELLS + f
                 for act in range(8):
-                    a2 = move_agent(a_cell, act, MOVES)
+                    a2 = move_agent(a_cell, act)
                     if a2 == f:
                         R[s, act] = self.food_reward
                         others = cells[cells != a2]
@@ -406,7 +266,7 @@ class ForagingTask(ModularTask):
             for p in range(N_CELLS):
                 s = a_cell * N_CELLS + p
                 for act in range(8):
-                    a2 = move_agent(a_cell, act, MOVES)
+                    a2 = move_agent(a_cell, act)
                     for prob, p2 in ((1.0 - q, p), (q, chase(p, a2))):
                         if prob == 0.0:
                             continue

@@ -21,78 +21,22 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
-import numba
 import numpy as np
 
 from modfit.agent.spec import ModuleSpec
-from modfit.tasks.base import ModularTask, TaskSettingError, check_range
+from modfit.kernels.tasks import gridworld as grid_kernels
+from modfit.kernels.tasks.gridworld import MOVES, SIZE, grid_transition
+from modfit.tasks.base import ModularTask, TaskKernels, TaskSettingError, check_range
 
-SIZE = 5
+__all__ = ["ACTION_NAMES", "MOVES", "N_CELLS", "SIZE", "GridworldTask", "cell", "grid_transition"]
+
 N_CELLS = SIZE * SIZE
-#: Row and column change of the four moves, in action order N, E, S, W.
-MOVES = np.array([[-1, 0], [0, 1], [1, 0], [0, -1]], dtype=np.int64)
 ACTION_NAMES = ("N", "E", "S", "W")
 
 
 def cell(row: int, col: int) -> int:
     """Cell index of (row, col) on the 5x5 grid."""
     return row * SIZE + col
-
-
-@numba.njit(cache=True)
-def grid_transition(
-    pos: np.ndarray,
-    actions: np.ndarray,
-    active: np.ndarray,
-    special_from: np.ndarray,
-    special_to: np.ndarray,
-    special_reward: np.ndarray,
-    wall_penalty: float,
-    moves: np.ndarray,
-    rewards: np.ndarray,
-) -> None:
-    """Move every active agent one step; write new cells into ``pos`` and rewards.
-
-    Parameters
-    ----------
-    pos : int64 [M]
-        Each agent's cell, updated in place.
-    actions : int64 [M]
-        Each agent's move (0..3); ignored for inactive agents.
-    active : bool [M]
-        Agents that move; the others stay and earn 0.
-    special_from, special_to : int64 [K]
-        Special cells and the cells they send the agent to.
-    special_reward : float64 [K]
-        Reward of leaving each special cell.
-    wall_penalty : float
-        Reward of a move into the wall (the agent stays).
-    moves : int64 [4, 2]
-        Row and column change of each move.
-    rewards : float64 [M]
-        Output: each agent's own reward.
-    """
-    n = pos.shape[0]
-    for i in range(n):
-        rewards[i] = 0.0
-        if not active[i]:
-            continue
-        s = pos[i]
-        jumped = False
-        for k in range(special_from.shape[0]):
-            if s == special_from[k]:
-                pos[i] = special_to[k]
-                rewards[i] = special_reward[k]
-                jumped = True
-                break
-        if jumped:
-            continue
-        r = s // 5 + moves[actions[i], 0]
-        c = s % 5 + moves[actions[i], 1]
-        if r < 0 or r >= 5 or c < 0 or c >= 5:
-            rewards[i] = wall_penalty
-        else:
-            pos[i] = r * 5 + c
 
 
 class GridworldTask(ModularTask):
@@ -116,6 +60,7 @@ class GridworldTask(ModularTask):
     """
 
     metadata: ClassVar[dict[str, Any]] = {
+        "render_modes": [],
         "paper": (
             "Rothkopf & Ballard (2013) sec. 6.1, after Chang, Ho & Kaelbling (2004) and "
             "Sutton & Barto (1998) example 3.5"
@@ -140,6 +85,9 @@ class GridworldTask(ModularTask):
         },
     }
     shared_actions = False
+    kernels = TaskKernels(grid_kernels.observe, grid_kernels.step, grid_kernels.raw_state)
+    raw_state_fields = grid_kernels.RAW_STATE
+    raw_step_fields = grid_kernels.RAW_STEP
 
     def __init__(
         self,
@@ -187,7 +135,10 @@ class GridworldTask(ModularTask):
         self.special_reward = np.array([self.reward_a, self.reward_b], dtype=np.float64)
         self._pos = np.zeros(self.n_agents, dtype=np.int64)
         self._given = np.zeros(self.n_agents, dtype=bool)
-        self._rewards = np.zeros(self.n_agents, dtype=np.float64)
+        self._world = (
+            self._pos, self._given, self.special_from, self.special_to, self.special_reward,
+            np.array([self.wall_penalty]),
+        )
 
     # ------------------------------------------------------------- the world
     def _reset_world(self, restart: bool) -> None:
@@ -200,32 +151,11 @@ class GridworldTask(ModularTask):
         self._given[:] = False
         self._given[members] = True
 
-    def _transition(self, action: int | np.ndarray) -> np.ndarray:
-        assert self._active is not None
-        grid_transition(
-            self._pos,
-            np.asarray(action, dtype=np.int64),
-            self._active,
-            self.special_from,
-            self.special_to,
-            self.special_reward,
-            self.wall_penalty,
-            MOVES,
-            self._rewards,
-        )
-        return self._rewards.copy()
-
-    def _obs(self) -> np.ndarray:
-        return self._pos.copy()
-
     def _relevant(self) -> np.ndarray:
         return self._given.copy()
 
     def _given_active(self) -> np.ndarray:
         return self._given.copy()
-
-    def _raw(self) -> dict[str, float | int]:
-        return {"n_given": int(self._given.sum())}
 
     # ------------------------------------------------------------ module MDP
     def module_mdp(self, i: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -261,7 +191,6 @@ class GridworldTask(ModularTask):
                     self.special_to,
                     self.special_reward,
                     self.wall_penalty,
-                    MOVES,
                     rew,
                 )
                 P[s, a, pos[0]] = 1.0

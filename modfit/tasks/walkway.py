@@ -30,20 +30,13 @@ import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-import numba
 import numpy as np
 
 from modfit.agent.spec import ModuleSpec
-from modfit.tasks.base import ModularTask, TaskSettingError, check_range
-from modfit.tasks.walkway_geometry import (
-    FOV_HALF_DEG,
-    N_STATES,
-    PATH_ANGLE_HALF_DEG,
-    nearest_object_kernel,
-    nearest_path_kernel,
-    segment_hits_kernel,
-    state_index_scalar,
-)
+from modfit.kernels.tasks import walkway as walk_kernels
+from modfit.kernels.tasks.walkway import observe_kernel, walk_step_kernel
+from modfit.tasks.base import ModularTask, TaskKernels, TaskSettingError, check_range
+from modfit.tasks.walkway_geometry import N_STATES
 
 __all__ = [
     "MODULE_NAMES",
@@ -137,99 +130,6 @@ class WalkwayLayout:
 
 
 # ---------------------------------------------------------------------------
-# compiled kernels (``.py_func`` is the plain-Python reference)
-# ---------------------------------------------------------------------------
-
-
-@numba.njit(cache=True)
-def walk_step_kernel(
-    x,
-    z,
-    heading,
-    turn,
-    step_len,
-    obstacles,
-    obstacle_alive,
-    targets,
-    target_alive,
-    waypoints,
-    half_width,
-    obstacle_radius,
-    target_radius,
-    remove_hit_obstacles,
-):
-    """One step of the walker; removes collected litter (and hit obstacles if asked).
-
-    Returns ``(x1, z1, heading1, n_obstacles_hit, n_litter_picked, on_path)``:
-    the walker turns by ``turn`` degrees (noise included), moves ``step_len``
-    along the new heading, and the straight segment from the old to the new
-    position is tested against every object's disc. ``on_path`` is whether
-    the new position lies on the walkway.
-    """
-    h1 = heading + turn
-    r = math.radians(h1)
-    x1 = x + step_len * math.cos(r)
-    z1 = z + step_len * math.sin(r)
-    h1 = h1 - 360.0 * math.floor((h1 + 180.0) / 360.0)
-    hit = segment_hits_kernel(x, z, x1, z1, obstacles, obstacle_alive, obstacle_radius)
-    n_hit = 0
-    for k in range(hit.shape[0]):
-        if hit[k]:
-            n_hit += 1
-            if remove_hit_obstacles:
-                obstacle_alive[k] = False
-    got = segment_hits_kernel(x, z, x1, z1, targets, target_alive, target_radius)
-    n_got = 0
-    for k in range(got.shape[0]):
-        if got[k]:
-            n_got += 1
-            target_alive[k] = False
-    res = nearest_path_kernel(x1, z1, h1, waypoints, half_width, 0.0)
-    on_path = res[2] <= 0.0
-    return x1, z1, h1, n_hit, n_got, on_path
-
-
-@numba.njit(cache=True)
-def observe_kernel(
-    x,
-    z,
-    heading,
-    obstacles,
-    obstacle_alive,
-    targets,
-    target_alive,
-    waypoints,
-    half_width,
-    lookahead,
-    obstacle_radius,
-    target_radius,
-):
-    """Every module's state and continuous view.
-
-    Returns ``(states int64 [3], cont float64 [7])`` with ``cont`` =
-    ``d_path, angle_path, d_obstacle, angle_obstacle, d_litter, angle_litter,
-    arc_length`` (NaN for an absent object; ``arc_length`` is the path
-    position of the walker's nearest path point).
-    """
-    states = np.empty(3, dtype=np.int64)
-    cont = np.empty(7, dtype=np.float64)
-    res = nearest_path_kernel(x, z, heading, waypoints, half_width, lookahead)
-    cont[0] = res[2]
-    cont[1] = res[3]
-    cont[6] = res[1]
-    states[0] = state_index_scalar(res[2], res[3], PATH_ANGLE_HALF_DEG)
-    ob = nearest_object_kernel(x, z, heading, obstacles, obstacle_alive, obstacle_radius)
-    cont[2] = ob[1]
-    cont[3] = ob[2]
-    states[1] = state_index_scalar(ob[1], ob[2], FOV_HALF_DEG)
-    tg = nearest_object_kernel(x, z, heading, targets, target_alive, target_radius)
-    cont[4] = tg[1]
-    cont[5] = tg[2]
-    states[2] = state_index_scalar(tg[1], tg[2], FOV_HALF_DEG)
-    return states, cont
-
-
-# ---------------------------------------------------------------------------
 # the task
 # ---------------------------------------------------------------------------
 
@@ -286,6 +186,7 @@ class WalkwayTask(ModularTask):
     """
 
     metadata: ClassVar[dict[str, Any]] = {
+        "render_modes": [],
         "paper": (
             "Rothkopf & Ballard (2013) sec. 6.3, after Sprague, Ballard & Robinson (2007), "
             "ACM Trans. Appl. Percept. 4(2)"
@@ -320,6 +221,9 @@ class WalkwayTask(ModularTask):
         },
     }
     shared_actions = True
+    kernels = TaskKernels(walk_kernels.observe, walk_kernels.step, walk_kernels.raw_state)
+    raw_state_fields = walk_kernels.RAW_STATE
+    raw_step_fields = walk_kernels.RAW_STEP
 
     def __init__(
         self,
@@ -411,12 +315,9 @@ class WalkwayTask(ModularTask):
         }
         self._next_layout: WalkwayLayout | None = None
         self.scene: WalkwayLayout | None = None
-        self._x = self._z = self._h = 0.0
+        self._pose = np.zeros(3)  # x, z, heading
         self._obstacle_alive = np.zeros(0, dtype=bool)
         self._target_alive = np.zeros(0, dtype=bool)
-        self._end_radius = 0.0
-        self._done = False
-        self._last: dict[str, float | int] = {}
 
     def _parse_active(self, active: Any) -> np.ndarray | None:
         if active is None:
@@ -457,6 +358,16 @@ class WalkwayTask(ModularTask):
             States of path, obstacle, litter.
         info : dict
             ``relevant``, ``given_active``, ``raw``.
+
+        Notes
+        -----
+        ``step`` ends an episode with ``terminated=True`` when the walker
+        reaches the end of the walkway (within ``end_radius`` of the last
+        waypoint) and with ``truncated=True`` at the ``episode_len``-th step.
+        ``info["raw"]`` holds the fields before the step (``x``, ``z``,
+        ``heading``, ``d_<module>``, ``angle_<module>``, ``arc_length``,
+        objects left) and what the step did (``turn`` incl. noise,
+        ``n_obstacles_hit``, ``n_litter_picked``, ``on_path``).
         """
         options = dict(options or {})
         layout = options.pop("layout", None)
@@ -467,23 +378,6 @@ class WalkwayTask(ModularTask):
             )
         self._next_layout = layout
         return super().reset(seed=seed, options=options)
-
-    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Steer, move one step and collect the modules' rewards (Gymnasium's ``step``).
-
-        ``terminated`` is True when the walker reaches the end of the walkway
-        (within ``end_radius`` of the last waypoint); ``truncated`` is True at
-        the ``episode_len``-th step. Either ends the episode (call ``reset``).
-        ``info["raw"]`` holds the fields before the step (``x``, ``z``,
-        ``heading``, ``d_<module>``, ``angle_<module>``, ``arc_length``) and
-        what the step did (``turn`` incl. noise, ``n_obstacles_hit``,
-        ``n_litter_picked``, ``on_path``).
-        """
-        obs, reward, _, truncated, info = super().step(action)
-        terminated = self._done
-        if terminated:
-            self._needs_reset = True
-        return obs, reward, terminated, truncated, info
 
     # ------------------------------------------------------------- the world
     def random_layout(self, rng: np.random.Generator) -> WalkwayLayout:
@@ -548,79 +442,30 @@ class WalkwayTask(ModularTask):
             scene = self.random_layout(rng)
         self._next_layout = None
         self.scene = scene
-        self._x, self._z = float(scene.start_pos[0]), float(scene.start_pos[1])
-        self._h = float(scene.start_heading)
+        self._pose[:] = (scene.start_pos[0], scene.start_pos[1], scene.start_heading)
         self._obstacle_alive = np.ones(scene.obstacles.shape[0], dtype=bool)
         self._target_alive = np.ones(scene.targets.shape[0], dtype=bool)
-        self._end_radius = (
+        end_radius = (
             max(scene.path_width / 2.0, self.step_len)
             if self.end_radius is None
             else self.end_radius
         )
-        self._done = False
-        self._last = {}
-
-    def _transition(self, action: int | np.ndarray) -> np.ndarray:
-        scene = self.scene
-        rng = self.np_random
-        assert scene is not None and rng is not None
-        noise = float(rng.normal(0.0, math.sqrt(self.noise_var))) if self.noise_var > 0 else 0.0
-        turn = float(self.turns[int(action)]) + noise
-        x1, z1, h1, n_hit, n_got, on_path = walk_step_kernel(
-            self._x,
-            self._z,
-            self._h,
-            turn,
-            self.step_len,
-            scene.obstacles,
-            self._obstacle_alive,
-            scene.targets,
-            self._target_alive,
-            scene.waypoints,
-            scene.path_width / 2.0,
-            scene.obstacle_radius,
-            scene.target_radius,
-            self.remove_hit_obstacles,
+        floats = np.zeros(walk_kernels.N_FLOATS)
+        floats[walk_kernels.F_HALF_WIDTH] = scene.path_width / 2.0
+        floats[walk_kernels.F_LOOKAHEAD] = self.path_lookahead
+        floats[walk_kernels.F_OBSTACLE_RADIUS] = scene.obstacle_radius
+        floats[walk_kernels.F_TARGET_RADIUS] = scene.target_radius
+        floats[walk_kernels.F_NOISE_SD] = math.sqrt(self.noise_var)
+        floats[walk_kernels.F_STEP_LEN] = self.step_len
+        floats[walk_kernels.F_END_X] = scene.waypoints[-1, 0]
+        floats[walk_kernels.F_END_Z] = scene.waypoints[-1, 1]
+        floats[walk_kernels.F_END_RADIUS] = end_radius
+        floats[walk_kernels.F_REMOVE_HIT] = float(self.remove_hit_obstacles)
+        floats[walk_kernels.F_REWARD_PATH : walk_kernels.F_REWARD_LITTER + 1] = self.rewards
+        self._world = (
+            self._pose, scene.obstacles, self._obstacle_alive, scene.targets, self._target_alive,
+            scene.waypoints, self.turns, floats,
         )
-        self._x, self._z, self._h = float(x1), float(z1), float(h1)
-        ex = scene.waypoints[-1, 0] - self._x
-        ez = scene.waypoints[-1, 1] - self._z
-        self._done = math.hypot(ex, ez) <= self._end_radius
-        self._last = {
-            "turn": turn,
-            "n_obstacles_hit": int(n_hit),
-            "n_litter_picked": int(n_got),
-            "on_path": bool(on_path),
-        }
-        return np.array(
-            [
-                self.rewards[0] if on_path else 0.0,
-                self.rewards[1] if n_hit == 0 else 0.0,
-                self.rewards[2] * n_got,
-            ],
-            dtype=np.float64,
-        )
-
-    def _observe(self) -> tuple[np.ndarray, np.ndarray]:
-        scene = self.scene
-        assert scene is not None
-        return observe_kernel(
-            self._x,
-            self._z,
-            self._h,
-            scene.obstacles,
-            self._obstacle_alive,
-            scene.targets,
-            self._target_alive,
-            scene.waypoints,
-            scene.path_width / 2.0,
-            self.path_lookahead,
-            scene.obstacle_radius,
-            scene.target_radius,
-        )
-
-    def _obs(self) -> np.ndarray:
-        return self._observe()[0]
 
     def _relevant(self) -> np.ndarray:
         return np.ones(3, dtype=bool)
@@ -628,35 +473,12 @@ class WalkwayTask(ModularTask):
     def _given_active(self) -> np.ndarray | None:
         return None if self._given is None else self._given.copy()
 
-    def raw_fields(self) -> dict[str, float | int]:
-        """The current raw fields (position, heading, each module's distance and angle)."""
-        return self._raw()
-
-    def _raw(self) -> dict[str, float | int]:
-        _, c = self._observe()
-        return {
-            "x": self._x,
-            "z": self._z,
-            "heading": self._h,
-            "d_path": float(c[0]),
-            "angle_path": float(c[1]),
-            "d_obstacle": float(c[2]),
-            "angle_obstacle": float(c[3]),
-            "d_litter": float(c[4]),
-            "angle_litter": float(c[5]),
-            "arc_length": float(c[6]),
-            "n_obstacles_left": int(self._obstacle_alive.sum()),
-            "n_litter_left": int(self._target_alive.sum()),
-        }
-
-    def _raw_after(self) -> dict[str, float | int]:
-        return dict(self._last)
-
     # ------------------------------------------------------------- helpers
     @property
     def position(self) -> tuple[float, float, float]:
         """The walker's ``(x, z, heading)``."""
-        return self._x, self._z, self._h
+        x, z, h = self._pose
+        return float(x), float(z), float(h)
 
     @property
     def litter_left(self) -> np.ndarray:

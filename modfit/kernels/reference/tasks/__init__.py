@@ -1,0 +1,1 @@
+"""Plain-Python references of the task transitions, written from each task's rules."""
