@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from modfit.kernels.reference.tasks import geometry as reference
 from modfit.tasks import walkway_geometry as g
 
 
@@ -67,10 +68,11 @@ def test_compiled_equals_reference_and_vector():
         vec = g.state_index(d, a, half)
         for di, ai, v in zip(d, a, vec, strict=True):
             assert g.state_index_scalar(di, ai, half) == v
-            assert g.state_index_scalar.py_func(di, ai, half) == v
+            ref = reference.state_index(di, ai, half, g.DIST_EDGES.tolist(), g.ABSENT_STATE)
+            assert ref == v
     for ai in a[:-1]:
         assert g.wrap_deg_scalar(ai) == pytest.approx(g.wrap_deg(ai), abs=1e-9)
-        assert g.wrap_deg_scalar.py_func(ai) == pytest.approx(g.wrap_deg(ai), abs=1e-9)
+        assert reference.wrap_deg(ai) == pytest.approx(g.wrap_deg(ai), abs=1e-9)
 
 
 def test_nearest_object_and_angle_convention():
@@ -82,8 +84,6 @@ def test_nearest_object_and_angle_convention():
     k, d, a = g.nearest_object([0.0, 0.0], 90.0, objs[:2], 0.1)  # heading +z
     assert a == pytest.approx(-45.0)
     assert g.nearest_object([0, 0], 0, np.zeros((0, 2)), 0.1)[0] == -1
-    args = (0.3, -0.2, 10.0, objs, np.ones(3, bool), 0.2)
-    assert g.nearest_object_kernel(*args) == g.nearest_object_kernel.py_func(*args)
 
 
 def test_nearest_path_point():
@@ -97,16 +97,12 @@ def test_nearest_path_point():
     # lookahead clipped at the path's end
     seg, s, d, a = g.nearest_path_point([0.5, 0.0], 0.0, wp, 0.1, lookahead=100.0)
     assert a == pytest.approx(math.degrees(math.atan2(1.0, 0.5)))
-    args = (0.4, 0.7, 33.0, wp, 0.2, 0.3)
-    assert g.nearest_path_kernel(*args) == g.nearest_path_kernel.py_func(*args)
 
 
 def test_segment_hits():
     objs = np.array([[0.5, 0.05], [0.5, 0.5], [1.3, 0.0]])
     hits = g.segment_hits([0.0, 0.0], [1.0, 0.0], objs, 0.1)
     assert hits.tolist() == [True, False, False]
-    args = (0.0, 0.0, 1.25, 0.0, objs, np.ones(3, bool), 0.1)
-    assert g.segment_hits_kernel(*args).tolist() == g.segment_hits_kernel.py_func(*args).tolist()
 
 
 def test_distance_after_move_law_of_cosines():

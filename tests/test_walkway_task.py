@@ -1,4 +1,4 @@
-"""The walkway task: rewards, layouts, seeding, compiled kernels vs their references."""
+"""The walkway task: rewards, layouts, seeding (its kernels: test_tasks_kernels_vs_reference)."""
 
 from __future__ import annotations
 
@@ -6,12 +6,7 @@ import numpy as np
 import pytest
 
 from modfit.tasks.base import TaskSettingError
-from modfit.tasks.walkway import (
-    WalkwayLayout,
-    WalkwayTask,
-    observe_kernel,
-    walk_step_kernel,
-)
+from modfit.tasks.walkway import WalkwayLayout, WalkwayTask
 from modfit.tasks.walkway_geometry import ABSENT_STATE
 
 STRAIGHT = np.array([[0.0, 0.0], [10.0, 0.0]])
@@ -128,53 +123,3 @@ def test_seeding_determinism():
     c, wc = run(12)
     assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
     assert np.array_equal(wa, wb) and not np.array_equal(wa, wc)
-
-
-def test_step_kernels_compiled_equal_reference():
-    rng = np.random.default_rng(0)
-    task = WalkwayTask()
-    task.reset(seed=3)
-    sc = task.scene
-    for _ in range(50):
-        x, z, h = rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-180, 180)
-        turn = rng.normal(0, 10)
-        out = []
-        for fn in (walk_step_kernel, walk_step_kernel.py_func):
-            oa = np.ones(len(sc.obstacles), bool)
-            ta = np.ones(len(sc.targets), bool)
-            res = fn(
-                x,
-                z,
-                h,
-                turn,
-                0.2,
-                sc.obstacles,
-                oa,
-                sc.targets,
-                ta,
-                sc.waypoints,
-                0.4,
-                0.1753,
-                0.2134,
-                True,
-            )
-            out.append((res, oa.copy(), ta.copy()))
-        assert np.allclose(out[0][0][:3], out[1][0][:3]) and out[0][0][3:] == out[1][0][3:]
-        assert np.array_equal(out[0][1], out[1][1]) and np.array_equal(out[0][2], out[1][2])
-        args = (
-            x,
-            z,
-            h,
-            sc.obstacles,
-            np.ones(len(sc.obstacles), bool),
-            sc.targets,
-            np.ones(len(sc.targets), bool),
-            sc.waypoints,
-            0.4,
-            0.5,
-            0.1753,
-            0.2134,
-        )
-        s1, c1 = observe_kernel(*args)
-        s2, c2 = observe_kernel.py_func(*args)
-        assert np.array_equal(s1, s2) and np.allclose(c1, c2, equal_nan=True)
