@@ -63,7 +63,7 @@ class EpisodeBuffers:
     ----------
     record : tuple or None
         ``(states, actions, reward, module_rewards, logp, raw)`` arrays of
-        :func:`modfit.kernels.episode.run_episode` with room for every step,
+        :func:`modfit.kernels.episode.episode_loop` with room for every step,
         or None to keep no steps.
     stats : tuple
         ``(episode_module_reward [M], visits, reward_sum, reward_sq)``.
@@ -102,7 +102,8 @@ class EpisodeRunner:
     """Plays episodes of one task with one agent in the compiled loop.
 
     The one act -> step -> learn loop,
-    :func:`modfit.kernels.episode.run_episode`, on the task's compiled world.
+    :func:`modfit.kernels.episode.episode_loop`, on the task's compiled world
+    (through the task's cached ``kernels.run_episode``).
     The runner resolves the loop's compiled version once (numba's argument
     typing costs milliseconds a call, the loop itself microseconds) and again
     only when the world's array types change.
@@ -120,14 +121,13 @@ class EpisodeRunner:
     """
 
     def __init__(self, task, agent, adapter, buffers: EpisodeBuffers) -> None:
-        from modfit.kernels.episode import JOINT_MODULE, SAME_MODULES, run_episode
+        from modfit.kernels.episode import JOINT_MODULE, SAME_MODULES
 
         self.task = task
         self.buffers = buffers
         feedback_separate = task.settings.get("feedback", "separate") == "separate"
         probe = np.zeros(task.n_modules)
         own_is_global = bool(np.all(adapter.own_rewards(1.0, probe, feedback_separate) == 1.0))
-        mapping = SAME_MODULES if adapter.name == "same" else JOINT_MODULE
         record = buffers.record
         if record is None:
             n_raw = len(task.raw_field_kinds)
@@ -135,18 +135,18 @@ class EpisodeRunner:
                 np.empty((0, 0), np.int64), np.empty((0, 0), np.int64), np.empty(0),
                 np.empty((0, 0)), np.empty(0), np.empty((0, n_raw)),
             )
-        self._agent_args = (
-            (agent.Q, agent.R, agent.P, agent.C, agent.pend_s, agent.pend_a, agent.hp,
-             agent.gamma, agent.n_actions),
+        self._agent = (agent.Q, agent.R, agent.P, agent.C, agent.pend_s, agent.pend_a, agent.hp,
+                       agent.gamma, agent.n_actions)
+        self._flags = np.array([
             agent.credit, agent.terminal, agent.shared,
-        )
-        self._task_args = (
-            np.array([m.n_actions for m in task.modules], dtype=np.int64), mapping, own_is_global,
-        )
-        self._record_args = (buffers.record is not None,)
-        self._tail = (record, len(task.raw_state_fields), buffers.stats, buffers.keep_stats)
-        self._loop = run_episode
+            SAME_MODULES if adapter.name == "same" else JOINT_MODULE, own_is_global,
+            0, buffers.record is not None, 0, len(task.raw_state_fields), buffers.keep_stats,
+        ], dtype=np.int64)
+        self._n_actions = np.array([m.n_actions for m in task.modules], dtype=np.int64)
+        self._record = record
+        self._loop = task.kernels.run_episode
         self._entry = None
+        self._world: tuple | None = None
         self._key: tuple | None = None
 
     def play(self, rng, agent_active, task_active, offset: int = 0) -> tuple[float, int]:
@@ -161,18 +161,22 @@ class EpisodeRunner:
         """
         task = self.task
         world = task.world
+        self._flags[5] = task.episode_len - task.t
+        self._flags[7] = offset
         args = (
-            *self._agent_args, rng, *task.kernels, world, task.np_random,
+            self._agent, self._flags, rng, task.np_random, world,
             np.asarray(agent_active, dtype=np.bool_), np.asarray(task_active, dtype=np.bool_),
-            *self._task_args, task.episode_len - task.t, *self._record_args, int(offset),
-            *self._tail,
+            self._n_actions, self._record, self.buffers.stats,
         )
-        key = _array_key(world)
-        if self._entry is None or key != self._key:
+        if world is not self._world:  # a new world (the walkway's scenes): check its types
+            key = _array_key(world)
+            if key != self._key:
+                self._entry = None
+            self._world, self._key = world, key
+        if self._entry is None:
             total, steps, ended = self._loop(*args)
             signature = tuple(self._loop.typeof_pyval(a) for a in args)
             self._entry = self._loop.overloads[signature].entry_point
-            self._key = key
         else:
             total, steps, ended = self._entry(*args)
         task.advance(steps, ended)

@@ -2,7 +2,7 @@
 
 The chapter's studies run millions of steps. Each episode's steps run in
 :class:`modfit.simulate.EpisodeRunner`, the one compiled act -> step -> learn
-loop (:func:`modfit.kernels.episode.run_episode`) that ``run_agent`` uses
+loop (:func:`modfit.kernels.episode.episode_loop`) that ``run_agent`` uses
 too, on the task's compiled world (:mod:`modfit.kernels.tasks`). Episode
 starts are ``run_agent``'s: ``task.reset`` (same seeding:
 ``SeedSequence(seed).spawn(2)`` for task and agent, the task seeded once at

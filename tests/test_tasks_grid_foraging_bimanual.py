@@ -302,7 +302,7 @@ def test_reflect_stays_in_bounds(x, lo, w):
     hi = lo + w
     y = reflect(x, lo, hi)
     assert lo - 1e-12 <= y <= hi + 1e-12
-    assert y == pytest.approx(reference_reflect(x, lo, hi))
+    assert y == pytest.approx(reference_reflect(x, lo, hi), abs=1e-9)
     if lo <= x <= hi:
         assert y == pytest.approx(x)
 

@@ -1,9 +1,10 @@
 """The one act -> step -> learn loop of a learning agent in a task (numba).
 
-:func:`run_episode` runs one episode: the agent's kernels
+:func:`episode_loop` runs one episode: the agent's kernels
 (:func:`modfit.kernels.agent.act`, :func:`modfit.kernels.agent.learn_step`)
 and a task's compiled ``observe`` / ``step`` / ``raw_state``, passed in
-through the common interface of :mod:`modfit.kernels.tasks`. The simulator
+through the common interface of :mod:`modfit.kernels.tasks` (each task's
+cached ``run_episode`` binds its kernels to it). The simulator
 :func:`modfit.simulate.run_agent` and the chapter studies
 (``sims/fast_loop.py``) are both built on it.
 
@@ -43,42 +44,40 @@ def _record_stats(visits, rsum, rsq, states, actions, active, own):
             rsq[i, s, a] += own[i] * own[i]
 
 
-@njit(cache=True)
-def run_episode(agent, credit, terminal, shared, rng, observe, step, raw_state, world, task_rng,
-                agent_active, task_active, task_n_actions, mapping, own_is_global, max_steps,
-                record, offset, rec, n_raw_state, stats, keep_stats):
-    """Run one episode of at most ``max_steps`` steps; return ``(G_total, steps, terminated)``.
+@njit(inline="always")
+def episode_loop(observe, step, raw_state, agent, flags, rng, task_rng, world, agent_active,
+                 task_active, task_n_actions, rec, stats):
+    """Run one episode; return ``(G_total, steps, terminated)``.
+
+    Inlined into each task's cached ``run_episode``
+    (:mod:`modfit.kernels.tasks`), which passes that task's kernels: numba
+    can neither cache a signature holding functions nor a call that passes
+    them as values.
 
     Parameters
     ----------
+    observe, step, raw_state : compiled functions
+        The task's kernels (:mod:`modfit.kernels.tasks`).
     agent : tuple
         ``(Q, R, P, C, pend_s, pend_a, hp, gamma, n_actions)`` of
         :class:`modfit.agent.agent.ModularAgent`, updated in place.
-    credit, terminal, shared : int, bool, bool
-        The agent's credit rule code, episode-end rule and action sharing.
-    rng : numpy.random.Generator
-        The agent's generator (action draws).
-    observe, step, raw_state : compiled functions
-        The task's kernels (:mod:`modfit.kernels.tasks`); each is its own
-        argument, so the loop compiles once per task with direct calls.
+    flags : int64 [10]
+        ``credit`` (the agent's credit rule code), ``terminal`` (episode-end
+        rule), ``shared`` (one action), ``mapping`` (:data:`SAME_MODULES` or
+        :data:`JOINT_MODULE`), ``own_is_global`` (agent modules learn ``G``
+        as their own reward), ``max_steps`` (steps before truncation),
+        ``record`` (write each step into row ``offset + t`` of ``rec``),
+        ``offset``, ``n_raw_state`` (how many of the raw fields are the
+        state's; the rest are written by the task's ``step``) and
+        ``keep_stats`` (update the ``[M, S, A]`` statistics), in this order.
+    rng, task_rng : numpy.random.Generator
+        The agent's generator (action draws) and the task's.
     world : tuple
         The task's world arrays, moved in place.
-    task_rng : numpy.random.Generator
-        The task's generator.
     agent_active, task_active : bool [M_agent], bool [M_task]
         The episode's active modules.
     task_n_actions : int64 [M_task]
         Actions per task module (for the joint mapping).
-    mapping : int
-        :data:`SAME_MODULES` or :data:`JOINT_MODULE`.
-    own_is_global : bool
-        Agent modules learn ``G`` as their own reward.
-    max_steps : int
-        Steps before truncation.
-    record : bool
-        Write each step into row ``offset + t`` of ``rec``.
-    offset : int
-        First row of ``rec`` for this episode.
     rec : tuple
         ``(states int64 [T, M_task], actions int64 [T, M_task], reward [T],
         module_rewards [T, M_task], logp [T], raw [T, n_raw])``; inactive
@@ -91,10 +90,18 @@ def run_episode(agent, credit, terminal, shared, rng, observe, step, raw_state, 
         the last three ``[M_agent, S, A]`` per-entry statistics of the
         active modules' true rewards (the task's; with the joint mapping the
         joint module's ``G``), kept when ``keep_stats``.
-    keep_stats : bool
-        Update ``visits``, ``reward_sum`` and ``reward_sq``.
     """
     Q, R, P, C, pend_s, pend_a, hp, gamma, n_actions = agent
+    credit = flags[0]
+    terminal = flags[1] != 0
+    shared = flags[2] != 0
+    mapping = flags[3]
+    own_is_global = flags[4] != 0
+    max_steps = flags[5]
+    record = flags[6] != 0
+    offset = flags[7]
+    n_raw_state = flags[8]
+    keep_stats = flags[9] != 0
     rec_states, rec_actions, rec_reward, rec_own, rec_logp, rec_raw = rec
     ep_module, visits, rsum, rsq = stats
     M = agent_active.shape[0]

@@ -25,7 +25,7 @@ from modfit.tasks.base import ModularTask, TaskKernels, TaskSettingError, check_
 __all__ = ["PAYOFF_KERNELS", "BanditTask", "check_walk", "drift_payoff_step", "reflect"]
 
 #: The compiled kernels of drifting payoffs (shared with the bimanual task).
-PAYOFF_KERNELS = TaskKernels(payoff_kernels.observe, payoff_kernels.step, payoff_kernels.raw_state)
+PAYOFF_KERNELS = TaskKernels.of(payoff_kernels)
 
 
 def check_walk(drift_sd: float, p_low: float, p_high: float) -> None:

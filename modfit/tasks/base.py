@@ -8,7 +8,7 @@ and ``action_space``) plus the modular extras of ``docs/architecture.md``
 
 A task's world is a tuple of arrays (``_world``) moved by the compiled
 kernels of :mod:`modfit.kernels.tasks` (class attribute ``kernels``):
-``step`` here and :func:`modfit.kernels.episode.run_episode` call the same
+``step`` here and :func:`modfit.kernels.episode.episode_loop` call the same
 functions on the same arrays. Subclasses implement ``_reset_world(restart)``
 (place the world at the start of an episode, drawing from ``np_random``),
 ``_relevant()`` and ``_given_active()``, and declare ``raw_state_fields``
@@ -29,11 +29,21 @@ from modfit.errors import UserError
 
 
 class TaskKernels(NamedTuple):
-    """A task's compiled ``observe``, ``step`` and ``raw_state`` (:mod:`modfit.kernels.tasks`)."""
+    """A task's compiled kernels (:mod:`modfit.kernels.tasks`).
+
+    ``observe``, ``step`` and ``raw_state`` of the common interface, and
+    ``run_episode``, the one episode loop on them.
+    """
 
     observe: Any
     step: Any
     raw_state: Any
+    run_episode: Any
+
+    @classmethod
+    def of(cls, module: Any) -> TaskKernels:
+        """The kernels of a module of :mod:`modfit.kernels.tasks`."""
+        return cls(module.observe, module.step, module.raw_state, module.run_episode)
 
 
 def raw_value(value: float, kind: str) -> float | int | bool:
@@ -300,7 +310,7 @@ class ModularTask(gymnasium.Env):
     def advance(self, steps: int, ended: bool) -> None:
         """Account for ``steps`` steps taken on ``_world`` by the compiled episode loop.
 
-        :func:`modfit.kernels.episode.run_episode` moves the world arrays in
+        :func:`modfit.kernels.episode.episode_loop` moves the world arrays in
         place; this keeps the step count (and the need for a ``reset`` once
         the episode ``ended``) as ``step`` would have.
         """

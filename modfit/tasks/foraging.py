@@ -119,7 +119,7 @@ class ForagingTask(ModularTask):
         },
     }
     shared_actions = True
-    kernels = TaskKernels(forage_kernels.observe, forage_kernels.step, forage_kernels.raw_state)
+    kernels = TaskKernels.of(forage_kernels)
     raw_step_fields = forage_kernels.RAW_STEP
 
     def __init__(

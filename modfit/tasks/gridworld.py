@@ -85,7 +85,7 @@ class GridworldTask(ModularTask):
         },
     }
     shared_actions = False
-    kernels = TaskKernels(grid_kernels.observe, grid_kernels.step, grid_kernels.raw_state)
+    kernels = TaskKernels.of(grid_kernels)
     raw_state_fields = grid_kernels.RAW_STATE
     raw_step_fields = grid_kernels.RAW_STEP
 

@@ -221,7 +221,7 @@ class WalkwayTask(ModularTask):
         },
     }
     shared_actions = True
-    kernels = TaskKernels(walk_kernels.observe, walk_kernels.step, walk_kernels.raw_state)
+    kernels = TaskKernels.of(walk_kernels)
     raw_state_fields = walk_kernels.RAW_STATE
     raw_step_fields = walk_kernels.RAW_STEP
 

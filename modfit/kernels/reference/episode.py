@@ -1,4 +1,4 @@
-"""Plain-Python reference of :func:`modfit.kernels.episode.run_episode`: the Gymnasium loop.
+"""Plain-Python reference of :func:`modfit.kernels.episode.episode_loop`: the Gymnasium loop.
 
 An agent (anything with ``begin_episode``, ``act`` and ``learn``, such as
 :class:`modfit.agent.agent.ModularAgent`) steps a modular task through its

@@ -16,7 +16,7 @@ compiled functions of one signature per role act on it:
 ``raw_state(world, t, raw)``
     Write the task's raw fields of the current state (before a step).
 
-:func:`modfit.kernels.episode.run_episode` is the one act -> step -> learn
+:func:`modfit.kernels.episode.episode_loop` is the one act -> step -> learn
 loop built on this interface; the Gymnasium environments of
 :mod:`modfit.tasks` call the same ``step`` and ``observe``.
 

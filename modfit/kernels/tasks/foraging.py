@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from modfit.kernels.episode import episode_loop
+
 SIZE = 5
 N_CELLS = SIZE * SIZE
 N_PAIR_STATES = N_CELLS * N_CELLS
@@ -157,3 +159,11 @@ def raw_state(world, t, raw):
     for k in range(objects.shape[0]):
         raw[2 + 2 * k] = object_module[k]
         raw[3 + 2 * k] = objects[k]
+
+
+@njit(cache=True)
+def run_episode(agent, flags, rng, task_rng, world, agent_active, task_active, task_n_actions,
+                rec, stats):
+    """:func:`modfit.kernels.episode.episode_loop` on this task's kernels (cached)."""
+    return episode_loop(observe, step, raw_state, agent, flags, rng, task_rng, world,
+                        agent_active, task_active, task_n_actions, rec, stats)

@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from modfit.kernels.episode import episode_loop
+
 SIZE = 5
 #: Row and column change of the four moves, in action order N, E, S, W.
 MOVES = np.array([[-1, 0], [0, 1], [1, 0], [0, -1]], dtype=np.int64)
@@ -71,3 +73,11 @@ def step(world, actions, active, t, rng, rewards, raw):
 def raw_state(world, t, raw):
     """``n_given``: the size of the episode's given subset."""
     raw[0] = float(np.sum(world[1]))
+
+
+@njit(cache=True)
+def run_episode(agent, flags, rng, task_rng, world, agent_active, task_active, task_n_actions,
+                rec, stats):
+    """:func:`modfit.kernels.episode.episode_loop` on this task's kernels (cached)."""
+    return episode_loop(observe, step, raw_state, agent, flags, rng, task_rng, world,
+                        agent_active, task_active, task_n_actions, rec, stats)

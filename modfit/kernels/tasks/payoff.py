@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from modfit.kernels.episode import episode_loop
+
 RAW_STEP: tuple[tuple[str, str], ...] = ()
 
 
@@ -69,3 +71,11 @@ def raw_state(world, t, raw):
     probs = world[0]
     for i in range(probs.shape[0]):
         raw[i] = probs[i]
+
+
+@njit(cache=True)
+def run_episode(agent, flags, rng, task_rng, world, agent_active, task_active, task_n_actions,
+                rec, stats):
+    """:func:`modfit.kernels.episode.episode_loop` on this task's kernels (cached)."""
+    return episode_loop(observe, step, raw_state, agent, flags, rng, task_rng, world,
+                        agent_active, task_active, task_n_actions, rec, stats)

@@ -14,6 +14,7 @@ import math
 import numpy as np
 from numba import njit
 
+from modfit.kernels.episode import episode_loop
 from modfit.kernels.tasks.geometry import (
     FOV_HALF_DEG,
     PATH_ANGLE_HALF_DEG,
@@ -156,3 +157,11 @@ def raw_state(world, t, raw):
         raw[3 + k] = cont[k]
     raw[10] = float(np.sum(world[2]))
     raw[11] = float(np.sum(world[4]))
+
+
+@njit(cache=True)
+def run_episode(agent, flags, rng, task_rng, world, agent_active, task_active, task_n_actions,
+                rec, stats):
+    """:func:`modfit.kernels.episode.episode_loop` on this task's kernels (cached)."""
+    return episode_loop(observe, step, raw_state, agent, flags, rng, task_rng, world,
+                        agent_active, task_active, task_n_actions, rec, stats)
