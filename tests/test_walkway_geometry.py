@@ -15,7 +15,8 @@ def test_constants():
     assert g.N_STATES == 442 and g.ABSENT_STATE == 441 and g.N_GRID_STATES == 441
     assert g.DIST_EDGES.shape == (20,) and g.ANGLE_EDGES.shape == (20,)
     assert np.all(np.diff(g.DIST_EDGES) > 0)
-    assert g.DIST_EDGES[g.EDGE_BIN - 1] == 0.0  # the edge is the boundary between bins 1 and 2
+    # the chapter: the edge is the boundary between the first and the second bin
+    assert g.EDGE_BIN == 1 and g.DIST_EDGES[0] == 0.0
     assert g.DIST_EDGES[-1] == 4.0
     assert g.DIST_CENTRES.shape == (21,) and np.all(np.diff(g.DIST_CENTRES) > 0)
     assert g.ANGLE_CENTRES[10] == pytest.approx(0.0, abs=1e-12)
@@ -27,17 +28,18 @@ def test_constants():
 
 def test_distance_bins_hand_worked():
     assert g.distance_bin(-0.15) == 0  # deep inside
-    assert g.distance_bin(-0.05) == 1  # just inside the edge
-    assert g.distance_bin(-1e-9) == 1
-    assert g.distance_bin(0.0) == 2  # at the edge: first bin outside
-    assert g.distance_bin(0.04) == 2
-    assert g.distance_bin(0.05) == 3
+    assert g.distance_bin(-1e-9) == 0  # just inside the edge: still the first bin
+    assert g.distance_bin(0.0) == 1  # at the edge: the second bin
+    assert g.distance_bin(0.04) == 1
+    assert g.distance_bin(0.05) == 2
+    # geometric from 0.05 to 4 m in 18 bins: ratio (4 / 0.05) ** (1 / 18) = 1.2757...
+    ratio = (4.0 / 0.05) ** (1 / 18)
+    assert g.distance_bin(0.05 * ratio - 1e-9) == 2 and g.distance_bin(0.05 * ratio) == 3
     assert g.distance_bin(3.99) == 19
     assert g.distance_bin(4.0) == 20 and g.distance_bin(50.0) == 20
     assert g.distance_bin(np.nan) == -1
-    # log scaling: the outside bins 3..19 have a constant ratio
-    r = g.DIST_EDGES[3:] / g.DIST_EDGES[2:-1]
-    assert np.allclose(r, r[0])
+    r = g.DIST_EDGES[2:] / g.DIST_EDGES[1:-1]
+    np.testing.assert_allclose(r, ratio)
 
 
 def test_angle_bins_hand_worked():
@@ -53,11 +55,11 @@ def test_angle_bins_hand_worked():
 
 
 def test_state_index():
-    assert g.state_index(0.0, 0.0) == 2 * 21 + 10
+    assert g.state_index(0.0, 0.0) == 1 * 21 + 10
     assert g.state_index(10.0, -90.0) == 20 * 21 + 0
     assert g.state_index(np.nan, np.nan) == g.ABSENT_STATE
     s = g.state_index(np.array([0.0, np.nan, 5.0]), np.array([0.0, 0.0, 49.0]))
-    assert s.tolist() == [52, 441, 440]
+    assert s.tolist() == [31, 441, 440]
 
 
 def test_compiled_equals_reference_and_vector():

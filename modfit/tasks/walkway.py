@@ -194,7 +194,7 @@ class WalkwayTask(ModularTask):
         "chapter_settings": {
             "modules": list(MODULE_NAMES),
             "state": "21 log-scaled distance bins x 21 angle bins (|angle| < 50 deg)",
-            "distance_range": "object edge between bins 1 and 2 .. 4 m and beyond",
+            "distance_range": "object edge between the first and second bin .. 4 m and beyond",
             "path_angle": "full circle (all walking directions)",
             "turns_deg": list(TURNS_DEG),
             "noise_var_deg2": 1.0,
@@ -208,7 +208,8 @@ class WalkwayTask(ModularTask):
             "obstacle_radius": OBSTACLE_RADIUS,
             "target_radius": TARGET_RADIUS,
             "path_lookahead": 0.5,
-            "distance_bins": "bin 0 < -0.1 m, bin 1 [-0.1, 0), bins 2..19 geometric 0.05..4 m",
+            "distance_bins": "bin 0 inside (d < 0), bin 1 [0, 0.05 m), bins 2..19 geometric "
+            "0.05..4 m, distances from the object's edge",
             "absent_state": 441,
             "scene": "random winding path 12 m (1 m segments, bends <= 30 deg), "
             "8 obstacles and 8 litter within 0.8 m of it, none in the first 1 m",

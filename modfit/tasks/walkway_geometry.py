@@ -17,11 +17,12 @@ Conventions (used everywhere in modfit)
 
 The state grid (Rothkopf & Ballard 2013, section 6.3)
 -----------------------------------------------------
-Distance goes into 21 log-scaled bins (:data:`DIST_EDGES`): bins 0 and 1 are
-inside the object (more than :data:`D_INSIDE` inside the edge, and within
-it), the edge itself is the boundary between bins 1 and 2
-(:data:`EDGE_BIN` = 2), bins 2..19 are geometrically spaced from the edge to
-:data:`D_FAR` = 4 m and bin 20 holds every distance of 4 m and beyond.
+Distance goes into 21 log-scaled bins (:data:`DIST_EDGES`). As in the
+chapter, the object's edge is the boundary between the first and the second
+bin (:data:`EDGE_BIN` = 1): bin 0 is inside the object, bin 1 runs from the
+edge to :data:`D_NEAR` = 0.05 m (ours), bins 2..19 are geometrically spaced
+from there to :data:`D_FAR` = 4 m and bin 20 (the chapter's "state 21")
+holds every distance of 4 m and beyond.
 The signed angle goes into 21 equal bins over ``(-50, 50)`` degrees, the
 chapter's field of view; angles outside it are clipped into the outermost
 bins (0 = far right, 20 = far left). The path module's angle covers the full
@@ -46,7 +47,6 @@ __all__ = [
     "ANGLE_CENTRES",
     "ANGLE_EDGES",
     "D_FAR",
-    "D_INSIDE",
     "D_NEAR",
     "DIST_CENTRES",
     "DIST_EDGES",
@@ -81,7 +81,6 @@ from modfit.kernels.tasks.geometry import (
     ANGLE_CENTRES,
     ANGLE_EDGES,
     D_FAR,
-    D_INSIDE,
     D_NEAR,
     DIST_CENTRES,
     DIST_EDGES,

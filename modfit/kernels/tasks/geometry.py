@@ -21,25 +21,24 @@ N_GRID_STATES = N_DIST_BINS * N_ANGLE_BINS  # 441
 ABSENT_STATE = N_GRID_STATES  # 441: the module has no object
 N_STATES = N_GRID_STATES + 1  # 442
 
-EDGE_BIN = 2
-"""Index of the first distance bin outside the object (the edge lies between bins 1 and 2)."""
-D_INSIDE = 0.1
-"""Metres inside the edge where bin 0 ends and bin 1 begins (ours)."""
+EDGE_BIN = 1
+"""Index of the first distance bin outside the object: the edge lies between the
+first and the second bin (chapter)."""
 D_NEAR = 0.05
-"""Upper end of bin 2, the first bin outside the edge, in metres (ours)."""
+"""Upper end of bin 1, the first bin outside the edge, in metres (ours)."""
 D_FAR = 4.0
-"""Distance from the edge where the last bin (20) begins, in metres (chapter)."""
+"""Distance from the edge where the last bin (20) begins, in metres (chapter: 4 m)."""
 FOV_HALF_DEG = 50.0
 """Half the field of view: angles in (-50, 50) degrees are binned (chapter)."""
 PATH_ANGLE_HALF_DEG = 180.0
 """The path module bins the full circle (chapter: all walking directions)."""
 
-DIST_EDGES = np.concatenate(
-    ([-D_INSIDE, 0.0], np.geomspace(D_NEAR, D_FAR, N_DIST_BINS - EDGE_BIN - 1))
-)
+DIST_EDGES = np.concatenate(([0.0], np.geomspace(D_NEAR, D_FAR, N_DIST_BINS - EDGE_BIN - 1)))
 """The 20 inner boundaries of the 21 distance bins (metres from the edge).
 
-Bin ``k`` holds ``DIST_EDGES[k-1] <= d < DIST_EDGES[k]``.
+Bin 0 is inside the object (``d < 0``), bin 1 is ``0 <= d < D_NEAR`` and
+bins 2..19 are geometric from ``D_NEAR`` to ``D_FAR``; bin 20 is
+``d >= D_FAR``. Bin ``k`` holds ``DIST_EDGES[k-1] <= d < DIST_EDGES[k]``.
 """
 ANGLE_EDGES = np.linspace(-FOV_HALF_DEG, FOV_HALF_DEG, N_ANGLE_BINS + 1)[1:-1]
 """The 20 inner boundaries of the 21 angle bins over the field of view (degrees)."""
