@@ -183,6 +183,30 @@ class EpisodeRunner:
         return float(total), int(steps)
 
 
+def play_episodes(task, agent, adapter, runner: EpisodeRunner, rng, task_seq, n_episodes: int):
+    """Play ``n_episodes`` episodes; yield ``(episode, info, task_active, total, steps, offset)``.
+
+    Each episode: ``task.reset`` (seeded from ``task_seq`` at the first
+    reset only), the agent's scheduler (eq. 13), ``task.activate`` and the
+    compiled steps (``runner.play``), written from row ``offset`` of the
+    runner's records. The episode driver of :func:`run_agent` and of the
+    chapter studies (``sims/fast_loop.py``).
+    """
+    M = len(task.modules)
+    offset = 0
+    for e in range(n_episodes):
+        obs, info = task.reset(seed=_as_int_seed(task_seq) if e == 0 else None)
+        agent_active = agent.begin_episode(
+            adapter.agent_obs(obs), _agent_info(info, adapter), e, n_episodes, rng
+        )
+        task_active = agent_active if adapter.name == "same" else np.ones(M, dtype=bool)
+        task.activate(task_active)
+        total, steps = runner.play(rng, agent_active, task_active, offset)
+        yield e, info, task_active, total, steps, offset
+        if runner.buffers.record is not None:
+            offset += steps
+
+
 def run_agent(
     task,
     config: AgentConfig,
@@ -216,10 +240,10 @@ def run_agent(
 
     Notes
     -----
-    Each episode's steps run in :class:`EpisodeRunner` (compiled). Episode
-    starts stay here: ``task.reset`` (the task seeded once, at the first
-    reset, from the first child seed), the agent's scheduler (eq. 13) and
-    ``task.activate``.
+    Episodes are played by :func:`play_episodes`: each episode's steps run
+    in :class:`EpisodeRunner` (compiled); episode starts are ``task.reset``
+    (the task seeded once, at the first reset, from the first child seed),
+    the agent's scheduler (eq. 13) and ``task.activate``.
     """
     adapter = adapter or SameModules()
     seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
@@ -234,20 +258,15 @@ def run_agent(
     runner = EpisodeRunner(task, agent, adapter, buffers)
     episode = np.empty(cap, dtype=np.int64)
     active_log = np.empty((cap, M), dtype=bool)
-    t_all = 0
 
-    for e in range(n_episodes):
-        obs, info = task.reset(seed=_as_int_seed(task_seq) if e == 0 else None)
-        agent_active = agent.begin_episode(
-            adapter.agent_obs(obs), _agent_info(info, adapter), e, n_episodes, rng
-        )
-        task_active = agent_active if adapter.name == "same" else np.ones(M, dtype=bool)
-        task.activate(task_active)
-        ep_reward, steps = runner.play(rng, agent_active, task_active, t_all)
+    n_steps = 0
+    for e, info, task_active, ep_reward, steps, t_all in play_episodes(
+        task, agent, adapter, runner, rng, task_seq, n_episodes
+    ):
+        n_steps += steps
         if record:
             episode[t_all : t_all + steps] = e
             active_log[t_all : t_all + steps] = task_active
-            t_all += steps
         if on_episode is not None:
             on_episode(
                 e,
@@ -265,10 +284,10 @@ def run_agent(
         states = actions = np.empty((0, M), dtype=np.int64)
         reward, own, logp, raw_rows = np.empty(0), np.empty((0, M)), np.empty(0), None
     else:
-        states, actions, reward, own, logp, raw_rows = (a[:t_all] for a in buffers.record)
+        states, actions, reward, own, logp, raw_rows = (a[:n_steps] for a in buffers.record)
     data = ReplayData(
-        episode=episode[:t_all],
-        active=active_log[:t_all],
+        episode=episode[: len(reward)],
+        active=active_log[: len(reward)],
         states=states,
         actions=actions,
         reward=reward,

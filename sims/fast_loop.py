@@ -3,13 +3,14 @@
 The chapter's studies run millions of steps. Each episode's steps run in
 :class:`modfit.simulate.EpisodeRunner`, the one compiled act -> step -> learn
 loop (:func:`modfit.kernels.episode.episode_loop`) that ``run_agent`` uses
-too, on the task's compiled world (:mod:`modfit.kernels.tasks`). Episode
-starts are ``run_agent``'s: ``task.reset`` (same seeding:
-``SeedSequence(seed).spawn(2)`` for task and agent, the task seeded once at
-the first reset), ``ModularAgent.begin_episode`` (the schedulers of eq. 13)
-and ``task.activate``. So for the same seed :func:`run_fast` gives the same
-actions, rewards and tables as ``run_agent`` (``tests/test_reproduce_quick.py``
-checks it on short runs of every task).
+too, on the task's compiled world (:mod:`modfit.kernels.tasks`). Episodes are
+played by ``run_agent``'s driver :func:`modfit.simulate.play_episodes`
+(``task.reset`` with the same seeding: ``SeedSequence(seed).spawn(2)`` for
+task and agent, the task seeded once at the first reset;
+``ModularAgent.begin_episode``, the schedulers of eq. 13; ``task.activate``).
+So for the same seed :func:`run_fast` gives the same actions, rewards and
+tables as ``run_agent`` (``tests/test_reproduce_quick.py`` checks it on short
+runs of every task).
 
 Beyond ``run_agent``, :func:`run_fast` keeps per-episode arrays (reward,
 steps, per-module reward, active and relevant masks), per-entry statistics
@@ -29,7 +30,7 @@ import numpy as np
 from modfit.agent.adapters import SameModules
 from modfit.agent.agent import ModularAgent
 from modfit.agent.config import AgentConfig
-from modfit.simulate import EpisodeBuffers, EpisodeRunner, _as_int_seed
+from modfit.simulate import EpisodeBuffers, EpisodeRunner, play_episodes
 
 
 @dataclass
@@ -115,14 +116,14 @@ def run_fast(
     relevant_log = np.zeros((n_episodes, M), dtype=bool)
     buffers = EpisodeBuffers.make(task, agent, 0, keep_stats=True)
     ep_module, visits, rsum, rsq = buffers.stats
-    runner = EpisodeRunner(task, agent, SameModules(), buffers)
+    adapter = SameModules()
+    runner = EpisodeRunner(task, agent, adapter, buffers)
     if on_checkpoint is not None:
         on_checkpoint(0, agent, visits)
-    for e in range(n_episodes):
-        obs, info = task.reset(seed=_as_int_seed(task_seq) if e == 0 else None)
-        mask = agent.begin_episode(obs, info, e, n_episodes, rng)
-        task.activate(mask)
-        reward[e], steps[e] = runner.play(rng, mask, mask)
+    for e, info, mask, total, n_steps, _ in play_episodes(
+        task, agent, adapter, runner, rng, task_seq, n_episodes
+    ):
+        reward[e], steps[e] = total, n_steps
         module_reward[e] = ep_module
         active_log[e] = mask
         relevant_log[e] = info["relevant"]
