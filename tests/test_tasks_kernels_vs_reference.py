@@ -223,3 +223,19 @@ def test_walkway_world_step_pays_the_chapter_rewards():
     obs, g, term, trunc, info = task.step(2)  # straight on along the path's first segment
     assert info["raw"]["on_path"] and info["raw"]["turn"] == 0.0
     assert info["module_rewards"].tolist() == [0.8, 1.0, 0.0] and g == pytest.approx(1.8)
+
+
+def test_foraging_respawn_farther_than_the_grid_allows():
+    # agent in the centre: no cell is 3 king moves away, so the predator lands 2 away
+    for seed in range(20):
+        objects = np.array([12], np.int64)
+        rewards = np.zeros(1)
+        draws = np.random.default_rng(seed)
+        draws_ref = copy.deepcopy(draws)
+        agent = forage.forage_transition(draws, 7, objects, np.array([True]), 4, False, 1.0,
+                                         0.5, 3, rewards)  # from (1, 2) south onto (2, 2)
+        _, ref_objs, _ = ref_forage.step(draws_ref, (1, 2), [(2, 2)], [True], 4, False, 1.0,
+                                         0.5, 3)
+        assert agent == 12 and rewards[0] == 0.0
+        assert forage.chebyshev(int(objects[0]), 12) == 2
+        assert objects.tolist() == flat(ref_objs)

@@ -79,7 +79,8 @@ def forage_transition(rng, agent, objects, is_pred, action, move_pred, food_rewa
     it; a food on the agent's cell pays ``food_reward`` and reappears on a
     uniform cell free of the agent and the other objects; a predator off the
     agent's cell pays ``safe_reward``, one on it pays 0 and reappears on a
-    uniform cell at Chebyshev distance >= ``respawn_dist`` holding no food.
+    uniform cell at Chebyshev distance >= ``respawn_dist`` holding no food
+    (at the largest distance there is, when no cell is that far).
     ``objects`` is updated in place and ``rewards[k]`` is object ``k``'s
     module reward.
     """
@@ -111,9 +112,19 @@ def forage_transition(rng, agent, objects, is_pred, action, move_pred, food_rewa
         if objects[k] != agent:
             rewards[k] = safe_reward
             continue
+        # cells holding no food, at distance >= respawn_dist (or the farthest there are)
+        far = 0
+        for c in range(N_CELLS):
+            free = True
+            for j in range(k_obj):
+                if not is_pred[j] and objects[j] == c:
+                    free = False
+            if free:
+                far = max(far, chebyshev(c, agent))
+        need = min(respawn_dist, far)
         n = 0
         for c in range(N_CELLS):
-            free = chebyshev(c, agent) >= respawn_dist
+            free = chebyshev(c, agent) >= need
             for j in range(k_obj):
                 if not is_pred[j] and objects[j] == c:
                     free = False

@@ -50,7 +50,8 @@ def step(rng, agent, objects, is_pred, action, move_pred, food_reward, safe_rewa
     uniform cell (row-major order, one ``rng.random()`` draw) that holds
     neither the agent nor another object; then each predator not on the
     agent's cell pays ``safe_reward``, and one on it pays 0 and reappears on
-    a uniform cell at king distance >= ``respawn_dist`` holding no food.
+    a uniform cell at king distance >= ``respawn_dist`` holding no food (if
+    no cell is that far: at the largest distance there is).
     """
     objects = list(objects)
     agent = move_agent(agent, action)
@@ -72,6 +73,8 @@ def step(rng, agent, objects, is_pred, action, move_pred, food_reward, safe_rewa
             rewards[k] = safe_reward
             continue
         foods = {o for o, p in zip(objects, is_pred, strict=True) if not p}
-        free = [c for c in cells if chebyshev(c, agent) >= respawn_dist and c not in foods]
+        open_cells = [c for c in cells if c not in foods]
+        need = min(respawn_dist, max(chebyshev(c, agent) for c in open_cells))
+        free = [c for c in open_cells if chebyshev(c, agent) >= need]
         objects[k] = free[int(rng.random() * len(free))]
     return agent, objects, rewards
