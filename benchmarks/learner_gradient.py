@@ -25,7 +25,7 @@ import numpy as np
 from modfit.kernels import agent_grad, agent_myopic
 from modfit.kernels.reference.agent import reference_loglik
 from modfit.models.registry import get_model
-from modfit.simulate import simulate_log
+from modfit.simulation import simulate_log
 
 
 def cpu_per_call(fn, repeats: int, min_time: float) -> float:

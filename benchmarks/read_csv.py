@@ -21,7 +21,7 @@ import pandas as pd
 from modfit.formats import write_log
 from modfit.formats.csv_log import read_csv_log
 from modfit.formats.csv_table import parse_table
-from modfit.simulate import simulate_log
+from modfit.simulation import simulate_log
 
 
 def best_of(fn, repeats: int) -> float:
