@@ -29,18 +29,18 @@ import numpy as np
 from numba import njit
 
 from modfit.kernels.expert import expert_utilities
+from modfit.kernels.tasks.geometry import (
+    nearest_object_kernel,
+    nearest_path_kernel,
+    segment_hits_kernel,
+)
 from modfit.models.expert import (
     ExpertModel,
     distances_after_turns,
     geometry_settings,
     module_sign,
 )
-from modfit.tasks.walkway_geometry import (
-    nearest_object_kernel,
-    nearest_path_kernel,
-    nearest_path_point,
-    segment_hits_kernel,
-)
+from modfit.tasks.walkway_geometry import nearest_path_point
 
 TARGET, OBSTACLE, PATH = 0, 1, 2
 """Module kinds of the rollout: which objects a module looks at."""

@@ -9,7 +9,8 @@ from modfit.agent.agent import ModularAgent
 from modfit.agent.config import AgentConfig
 from modfit.kernels.reference import episode as reference_episode
 from modfit.models.registry import get_model
-from modfit.simulate import TASK_AGENT_DEFAULTS, run_agent, simulate_log
+from modfit.simulate import TASK_AGENT_DEFAULTS, run_agent
+from modfit.simulation import simulate_log
 from modfit.tasks.registry import TASKS, make_task
 
 
