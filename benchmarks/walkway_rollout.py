@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 
+from modfit.kernels.reference.walkway_rollout import rollout_reference
 from modfit.models.expert import EXPERT_MODELS
 from modfit.walkway_rollout import (
     OBSTACLE,
@@ -23,7 +24,6 @@ from modfit.walkway_rollout import (
     Scene,
     Walker,
     rollout,
-    rollout_reference,
     rollouts,
 )
 

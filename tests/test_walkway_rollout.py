@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from modfit.kernels.reference.walkway_rollout import rollout_reference
 from modfit.models.expert import EXPERT_MODELS
 from modfit.walkway_rollout import (
     OBSTACLE,
@@ -17,7 +18,6 @@ from modfit.walkway_rollout import (
     centre_line_distance,
     point_along_path,
     rollout,
-    rollout_reference,
 )
 
 TURNS = np.arange(-7, 9) * 22.5

@@ -13,7 +13,7 @@ Useful for the single-module Q-learner; the drift kernels
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 
@@ -59,7 +59,7 @@ class BanditTask(ModularTask):
     is True: ``step`` takes the chosen arm as an int.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {
+    metadata: dict[str, Any] = {
         "default_model": "bandit",  # simulated unless a model is named
         "render_modes": [],
         "paper": "k-armed Bernoulli bandit with restless (drifting) arms",

@@ -95,7 +95,7 @@ class ModularTask(gymnasium.Env):
         entry is ignored; -1 is accepted for it too).
     """
 
-    metadata: ClassVar[dict[str, Any]] = {
+    metadata: dict[str, Any] = {
         "render_modes": [],
         "paper": "",
         "chapter_settings": {},

@@ -22,7 +22,7 @@ trial's).
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 
@@ -51,7 +51,7 @@ class BimanualTask(ModularTask):
         Whether the learner sees each hand's payoff or only their sum.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {
+    metadata: dict[str, Any] = {
         "default_model": "bimanual-decomposed",  # simulated unless a model is named
         "render_modes": [],
         "paper": "Gershman, Pesaran & Daw (2009) J. Neurosci. 29:13524",

@@ -29,7 +29,7 @@ state 625, so ``n_states = 626``.
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 
@@ -91,7 +91,7 @@ class ForagingTask(ModularTask):
         for the gridworld; it gives none here).
     """
 
-    metadata: ClassVar[dict[str, Any]] = {
+    metadata: dict[str, Any] = {
         "default_model": "modular",  # simulated unless a model is named
         "render_modes": [],
         "paper": "Rothkopf & Ballard (2013) sec. 6.2, after Singh & Cohn (1998)",

@@ -19,7 +19,7 @@ A state is a cell index ``row * 5 + col`` (row 0 is the top/north row).
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 
@@ -59,7 +59,7 @@ class GridworldTask(ModularTask):
         Recommended module discount; chapter: 0.9.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {
+    metadata: dict[str, Any] = {
         "default_model": "modular",  # simulated unless a model is named
         "render_modes": [],
         "paper": (

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 
@@ -185,7 +185,7 @@ class WalkwayTask(ModularTask):
         Recommended module discount (ours: 0.9; the chapter does not say).
     """
 
-    metadata: ClassVar[dict[str, Any]] = {
+    metadata: dict[str, Any] = {
         "default_model": "modular",  # simulated unless a model is named
         "render_modes": [],
         "paper": (

@@ -112,6 +112,8 @@ def nearest_path(pos: Point, heading: float, waypoints: Sequence[Point], half_wi
         if best is None or d < best[0]:
             best = (d, k, walked + t * math.dist(a, b))
         walked += math.dist(a, b)
+    if best is None:
+        raise ValueError("a path needs at least two waypoints")
     d, k, s = best
     target = point_at_arc_length(waypoints, min(s + lookahead, walked))
     return k, s, d - half_width, bearing(pos, heading, target)
