@@ -67,6 +67,21 @@ def _condition_log(log: BehaviourLog, condition: object) -> BehaviourLog:
     return BehaviourLog(steps.reset_index(drop=True), log.meta, path=log.path, validate=False)
 
 
+def _refuse_timeout_log(log: BehaviourLog) -> None:
+    """A log simulated under ``episode_end="timeout"`` cannot be replayed exactly.
+
+    Its learner bootstrapped each timed-out episode's last step on the final
+    state, which logs do not record.
+    """
+    agent = (log.meta.generator or {}).get("agent") or {}
+    if agent.get("episode_end") == "timeout":
+        raise UserError(
+            f"{log.path} was simulated with episode_end='timeout', whose last step of each "
+            "episode bootstraps on the final state, which logs do not record; the likelihood "
+            "cannot replay it (simulate with 'terminal' or 'truncate' to fit)"
+        )
+
+
 def fit(
     log: BehaviourLog | str | Path,
     model: str | Model = "modular",
@@ -131,6 +146,7 @@ def fit(
     log = _as_log(log)
     m = get_model(model) if isinstance(model, str) else model
     m.check_log(log)
+    _refuse_timeout_log(log)
     fixed = dict(fixed or {})
     if free is None:
         free = [p for p in m.default_free_for(log.meta) if p not in fixed]

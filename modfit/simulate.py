@@ -103,7 +103,9 @@ def run_agent(
             last = bool(terminated or truncated or t == task.episode_len - 1)
             module_rewards = np.asarray(step_info["module_rewards"], dtype=float)
             own = adapter.own_rewards(G, module_rewards, feedback_separate)
-            agent.learn(agent_obs, agent_actions, agent_active, G, own, last)
+            timed_out = last and not terminated  # the final state, for episode_end="timeout"
+            final_obs = adapter.agent_obs(next_obs) if timed_out else None
+            agent.learn(agent_obs, agent_actions, agent_active, G, own, last, final_obs)
             ep_reward += G
             ep_module += module_rewards
             if record:

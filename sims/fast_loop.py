@@ -39,7 +39,7 @@ from numba import njit
 
 from modfit.agent.agent import ModularAgent
 from modfit.agent.config import HP_TAU, AgentConfig
-from modfit.kernels.agent import act, learn_step
+from modfit.kernels.agent import act, learn_step, timeout_update
 from modfit.simulate import _as_int_seed
 from modfit.tasks.foraging import ABSENT as FORAGE_ABSENT
 from modfit.tasks.foraging import MOVES as FORAGE_MOVES
@@ -109,7 +109,7 @@ def _active_sum(rewards, active):
 
 @njit(cache=True)
 def grid_episode(
-    Q, R, P, C, pend_s, pend_a, hp, gamma, credit, terminal, n_actions, rng,
+    Q, R, P, C, pend_s, pend_a, hp, gamma, credit, terminal, timeout, n_actions, rng,
     pos, active, episode_len, special_from, special_to, special_reward, wall_penalty,
     moves, ep_module, visits, rsum, rsq,
 ):
@@ -135,6 +135,8 @@ def grid_episode(
             Q, R, P, C, pend_s, pend_a, obs, actions, active, G, rewards, hp, gamma,
             credit, last, terminal,
         )
+        if last and timeout:
+            timeout_update(Q, R, pend_s, pend_a, pos, active, n_actions, hp, gamma)
         _record(visits, rsum, rsq, obs, actions, active, rewards)
         total += G
         for i in range(M):
@@ -144,7 +146,7 @@ def grid_episode(
 
 @njit(cache=True)
 def forage_episode(
-    Q, R, P, C, pend_s, pend_a, hp, gamma, credit, terminal, n_actions, rng, task_rng,
+    Q, R, P, C, pend_s, pend_a, hp, gamma, credit, terminal, timeout, n_actions, rng, task_rng,
     agent_cell, objects, is_pred, object_module, active, episode_len, predator_period,
     food_reward, safe_reward, respawn_dist, moves, absent, n_cells, ep_module,
     visits, rsum, rsq,
@@ -186,6 +188,11 @@ def forage_episode(
             Q, R, P, C, pend_s, pend_a, obs, actions, active, G, rewards, hp, gamma,
             credit, last, terminal,
         )
+        if last and timeout:
+            final = np.full(M, absent, dtype=np.int64)
+            for k in range(K):
+                final[object_module[k]] = agent_cell * n_cells + objects[k]
+            timeout_update(Q, R, pend_s, pend_a, final, active, n_actions, hp, gamma)
         _record(visits, rsum, rsq, obs, actions, active, rewards)
         total += G
         for i in range(M):
@@ -195,7 +202,7 @@ def forage_episode(
 
 @njit(cache=True)
 def walk_episode(
-    Q, R, P, C, pend_s, pend_a, hp, gamma, credit, terminal, n_actions, rng, task_rng,
+    Q, R, P, C, pend_s, pend_a, hp, gamma, credit, terminal, timeout, n_actions, rng, task_rng,
     state, obstacles, obstacle_alive, targets, target_alive, waypoints, half_width,
     lookahead, obstacle_radius, target_radius, remove_hit, turns, noise_sd, step_len,
     end_x, end_z, end_radius, task_rewards, active, episode_len, ep_module,
@@ -241,8 +248,14 @@ def walk_episode(
         last = done or t == episode_len - 1
         learn_step(
             Q, R, P, C, pend_s, pend_a, obs, actions, active, G, rewards, hp, gamma,
-            credit, last, terminal,
+            credit, last, terminal or (timeout and done),
         )
+        if last and timeout and not done:
+            final, _ = observe_kernel(
+                x, z, h, obstacles, obstacle_alive, targets, target_alive, waypoints,
+                half_width, lookahead, obstacle_radius, target_radius,
+            )
+            timeout_update(Q, R, pend_s, pend_a, final, active, n_actions, hp, gamma)
         _record(visits, rsum, rsq, obs, actions, active, rewards)
         total += G
         for i in range(M):
@@ -264,7 +277,7 @@ def walk_episode(
 def _agent_args(agent: ModularAgent):
     return (
         agent.Q, agent.R, agent.P, agent.C, agent.pend_s, agent.pend_a, agent.hp,
-        agent.gamma, agent.credit, agent.terminal, agent.n_actions,
+        agent.gamma, agent.credit, agent.terminal, agent.timeout, agent.n_actions,
     )
 
 

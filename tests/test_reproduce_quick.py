@@ -31,6 +31,12 @@ from sims.fast_loop import run_fast
         ("foraging", AgentConfig(scheduler="softmax", n_active=4, tau=0.2, beta=0.2), 15),
         ("foraging", AgentConfig(scheduler="random", n_active=4, tau=0.2, beta=0.5), 15),
         ("walkway", AgentConfig(scheduler="random", n_active=2, tau=0.5, beta=0.2), 6),
+        # the time-out rule (Pardo et al. 2018) on every task
+        ("gridworld", AgentConfig(scheduler="given", tau=0.5, episode_end="timeout"), 12),
+        ("foraging", AgentConfig(scheduler="softmax", n_active=4, tau=0.2, beta=0.2,
+                                 episode_end="timeout", sched_anneal_episodes=5), 15),
+        ("walkway", AgentConfig(scheduler="random", n_active=2, tau=0.5, beta=0.2,
+                                episode_end="timeout"), 6),
     ],
 )
 def test_fast_loop_matches_run_agent(task_name, config, n_episodes):

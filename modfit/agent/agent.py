@@ -68,6 +68,7 @@ class ModularAgent:
         self.gamma = config.gammas(self.M)
         self.credit = config.credit_code
         self.terminal = bool(config.terminal_code)
+        self.timeout = config.timeout
         n = kalman_size(self.modules, config.credit)
         self.Q = np.empty((self.M, self.S, self.A))
         self.R = np.empty_like(self.Q)
@@ -87,11 +88,16 @@ class ModularAgent:
         )
 
     def scheduler_temperature(self, episode: int, n_episodes: int) -> float:
-        """T of eq. 13, annealed geometrically from start to end over the run."""
+        """T of eq. 13, annealed geometrically from start to end.
+
+        Over ``config.sched_anneal_episodes`` episodes (then held at the end
+        value), or over the whole run of ``n_episodes`` when that is None.
+        """
         c = self.config
-        if n_episodes <= 1:
-            return c.sched_temp_start
-        frac = episode / (n_episodes - 1)
+        length = n_episodes if c.sched_anneal_episodes is None else int(c.sched_anneal_episodes)
+        if length <= 1:
+            return c.sched_temp_start if episode < 1 else c.sched_temp_end
+        frac = min(1.0, episode / (length - 1))
         return float(c.sched_temp_start * (c.sched_temp_end / c.sched_temp_start) ** frac)
 
     def begin_episode(self, obs, info: dict, episode: int, n_episodes: int, rng) -> np.ndarray:
@@ -124,14 +130,31 @@ class ModularAgent:
         )
         return self._actions.copy(), logp
 
-    def learn(self, obs, actions, active, G: float, own_rewards=None, last_step=False) -> None:
-        """Learn from the step's outcome (eqs. 14-20, 17-18)."""
+    def learn(
+        self, obs, actions, active, G: float, own_rewards=None, last_step=False, next_obs=None
+    ) -> None:
+        """Learn from the step's outcome (eqs. 14-20, 17-18).
+
+        ``next_obs``: under ``episode_end="timeout"``, the observed final
+        state of an episode that ended at its step limit (its last
+        transitions bootstrap on it); None at a terminal state of the task.
+        Other rules ignore it.
+        """
         own = self._nan_rewards if own_rewards is None else np.asarray(own_rewards, float)
+        last_step = bool(last_step)
+        bootstrap = self.timeout and last_step and next_obs is not None
+        ends_here = self.terminal or (self.timeout and last_step and next_obs is None)
         kernels.learn_step(
             self.Q, self.R, self.P, self.C, self.pend_s, self.pend_a,
             np.asarray(obs, dtype=np.int64), actions, active, float(G), own, self.hp,
-            self.gamma, self.credit, bool(last_step), self.terminal,
+            self.gamma, self.credit, last_step, ends_here,
         )
+        if bootstrap:
+            kernels.timeout_update(
+                self.Q, self.R, self.pend_s, self.pend_a,
+                np.asarray(next_obs, dtype=np.int64), active, self.n_actions, self.hp,
+                self.gamma,
+            )
 
     def values(self) -> list[np.ndarray]:
         """Each module's Q table, cut to its own state and action counts."""

@@ -9,7 +9,7 @@ import numpy as np
 from modfit.errors import ModelSpecError
 
 CREDIT_RULES = ("fixed", "variance", "noise", "oracle", "kalman")
-EPISODE_END_RULES = ("terminal", "truncate")
+EPISODE_END_RULES = ("terminal", "truncate", "timeout")
 SCHEDULERS = ("softmax", "random", "given", "oracle")
 
 # Indices into the packed float vector the kernels read (``AgentConfig.packed``).
@@ -49,7 +49,14 @@ class AgentConfig:
         ``"terminal"``: at an episode's last step each active module's SARSA
         target has no bootstrap term; ``"truncate"``: the last transition is
         completed the next time the module is active, bootstrapping on the
-        state and action it then has (modfit default ``"terminal"``).
+        state and action it then has; ``"timeout"`` (Pardo et al. 2018): an
+        episode that ends at its step limit is a time-out, not a terminal
+        state, and each active module's last transition bootstraps on the
+        observed final state, ``rhat + gamma * max_a Q(s', a)``, while an
+        episode that ends at a terminal state of the task (the walkway's end)
+        has no bootstrap term (modfit default ``"terminal"``). ``"timeout"``
+        is for simulation only: logs do not record each episode's final
+        state, so ``modfit fit`` refuses logs made under it.
     reset_each_episode : bool
         Reset Q, reward estimates and variances at every episode (a bandit
         block design); default False (the chapter's agent keeps learning).
@@ -63,6 +70,10 @@ class AgentConfig:
     sched_temp_start, sched_temp_end : float
         Scheduler temperature T of eq. 13, annealed geometrically from start to
         end over the episodes of a run (chapter foraging: 3 to 0.01).
+    sched_anneal_episodes : int or None
+        Episodes over which T anneals from start to end; later episodes keep
+        ``sched_temp_end``. None (modfit default): the whole run, so the run
+        length sets the schedule.
     """
 
     alpha: float = 0.1
@@ -81,6 +92,7 @@ class AgentConfig:
     n_active: int | None = None
     sched_temp_start: float = 3.0
     sched_temp_end: float = 0.01
+    sched_anneal_episodes: int | None = None
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -107,6 +119,10 @@ class AgentConfig:
         for g in np.atleast_1d(self.gamma):
             if not 0.0 <= float(g) <= 1.0:
                 raise ModelSpecError(f"gamma={g}: expected a discount in [0, 1]")
+        if self.sched_anneal_episodes is not None and not int(self.sched_anneal_episodes) >= 1:
+            raise ModelSpecError(
+                f"sched_anneal_episodes={self.sched_anneal_episodes}: expected at least 1 episode"
+            )
         if self.credit == "variance" and self.sigma_obs2 <= 0 and self.p0 <= 0:
             raise ModelSpecError("variance weighting needs p0 > 0 or sigma_obs2 > 0")
 
@@ -138,7 +154,13 @@ class AgentConfig:
 
     @property
     def terminal_code(self) -> int:
+        """1 when every episode end is terminal (the replay kernels' flag)."""
         return 1 if self.episode_end == "terminal" else 0
+
+    @property
+    def timeout(self) -> bool:
+        """Episodes ending at their step limit bootstrap on the final state."""
+        return self.episode_end == "timeout"
 
     def with_params(self, **params) -> AgentConfig:
         """A copy with some settings replaced (used by the fitters)."""

@@ -25,7 +25,12 @@ Order of one step (MODEL.md 2-5), the same in simulation and replay:
    module using the same prediction error (a Jacobi step);
 4. the step's own ``(s, a)`` becomes pending; it is completed at once, without
    a bootstrap term, when the module's discount is 0 or when the episode ends
-   under the terminal rule.
+   under the terminal rule;
+5. under the time-out rule (Pardo et al. 2018), an episode that ends at its
+   step limit completes every active module's pending transition at once with
+   a bootstrap on the observed final state, ``rhat + gamma * max_a Q(s', a)``
+   (:func:`timeout_update`; the simulator calls it, a replay cannot: logs do
+   not record the final state).
 """
 
 from __future__ import annotations
@@ -307,13 +312,42 @@ def learn_step(
     Q, R, P, C, pend_s, pend_a, states, actions, active, G, own_r, hp, gamma, credit,
     last_step, terminal,
 ):
-    """Learn from one step's outcome: pending SARSA, credit assignment, new pending."""
+    """Learn from one step's outcome: pending SARSA, credit assignment, new pending.
+
+    ``terminal``: this step's end, when ``last_step``, is a terminal state (no
+    bootstrap term). A time-out leaves the step pending for :func:`timeout_update`.
+    """
     M = active.shape[0]
     _row_learn(
         Q, R, P, C, pend_s, pend_a, states.reshape((1, M)), actions.reshape((1, M)),
         active.reshape((1, M)), 0, G, own_r.reshape((1, M)), hp, gamma, credit, last_step,
         terminal,
     )
+
+
+@njit(cache=True)
+def timeout_update(Q, R, pend_s, pend_a, next_states, active, n_actions, hp, gamma):
+    """Complete the pending transitions of an episode that timed out (Pardo et al. 2018).
+
+    Each active module's pending ``(s, a)`` (the episode's last step) gets the
+    SARSA update with the bootstrap value of the observed final state
+    ``s' = next_states[i]``: ``Q += alpha * (rhat(s, a) + gamma * max_a' Q(s', a') - Q)``.
+    The maximum stands in for the next action, which the agent never takes.
+    """
+    alpha = hp[HP_ALPHA]
+    for i in range(active.shape[0]):
+        if active[i] and pend_s[i] >= 0:
+            ps = pend_s[i]
+            pa = pend_a[i]
+            s2 = next_states[i]
+            best = Q[i, s2, 0]
+            for a in range(1, n_actions[i]):
+                if Q[i, s2, a] > best:
+                    best = Q[i, s2, a]
+            target = R[i, ps, pa] + gamma[i] * best
+            Q[i, ps, pa] += alpha * (target - Q[i, ps, pa])
+            pend_s[i] = -1
+            pend_a[i] = -1
 
 
 @njit(cache=True)

@@ -98,7 +98,12 @@ class ReferenceAgent:
         return actions, logp
 
     # eqs. 14-20 and 17-18 ------------------------------------------------------
-    def learn(self, states, actions, active, G, own_rewards, last_step: bool) -> None:
+    def learn(
+        self, states, actions, active, G, own_rewards, last_step: bool, next_states=None
+    ) -> None:
+        """One step's learning. Under ``episode_end="timeout"``, ``next_states`` is
+        the observed final state of an episode that ended at its step limit
+        (None: it ended at a terminal state of the task)."""
         c = self.config
         mods = [i for i in range(self.M) if active[i]]
         # SARSA for the previous transition: (s', a') are this step's.
@@ -113,10 +118,18 @@ class ReferenceAgent:
                 self.Q[i][ps, pa] += c.alpha * dq
                 self.pending[i] = None
         self._credit(mods, states, actions, G, own_rewards)
+        timed_out = last_step and c.episode_end == "timeout" and next_states is not None
+        ends = last_step and (
+            c.episode_end == "terminal" or (c.episode_end == "timeout" and next_states is None)
+        )
         for i in mods:
             s, a = states[i], actions[i]
-            if self.gamma[i] == 0.0 or (last_step and c.episode_end == "terminal"):
+            if self.gamma[i] == 0.0 or ends:
                 self.Q[i][s, a] += c.alpha * (self.rhat[i][s, a] - self.Q[i][s, a])
+            elif timed_out:  # Pardo et al. (2018): bootstrap on the final state s'
+                v_next = self.Q[i][next_states[i]].max()
+                dq = self.rhat[i][s, a] + self.gamma[i] * v_next - self.Q[i][s, a]
+                self.Q[i][s, a] += c.alpha * dq
             else:
                 self.pending[i] = (s, a)
 
