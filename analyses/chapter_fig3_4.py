@@ -119,9 +119,12 @@ def make(out_dir, quick: bool = False, seed: int = 0, progress: bool = True) -> 
     colors = plt.cm.viridis(np.linspace(0, 0.9, len(_fixed(names))))
     style = {c: {"color": colors[k]} for k, c in enumerate(_fixed(names))}
     style["variance"] = {"color": "tab:red", "lw": 2}
+    style["variance_eq20"] = {"color": "tab:purple", "lw": 2, "ls": ":"}
     style["kalman"] = {"color": "k", "lw": 2, "ls": "--"}
     label = {c: f"beta = {c[4:]}" for c in _fixed(names)}
-    label.update({"variance": "variance-weighted", "kalman": "Kalman filter (p.s.i.)"})
+    label.update({"variance": "variance-weighted (+ sigma_obs^2, modfit)",
+                  "variance_eq20": "variance-weighted, eq. 20 as written",
+                  "kalman": "Kalman filter (p.s.i.)"})
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     ax = axes[0]
@@ -185,6 +188,16 @@ def make(out_dir, quick: bool = False, seed: int = 0, progress: bool = True) -> 
     }
     if "kalman" in accm:
         findings["kalman_over_variance"] = accm["kalman"] / accm["variance"]
+    if "variance_eq20" in accm:
+        # eq. 20 as the chapter writes it (no sigma_obs^2 in the denominator)
+        findings["variance_eq20_over_variance"] = accm["variance_eq20"] / accm["variance"]
+        findings["variance_eq20_beats_every_fixed_beta"] = bool(
+            all(accm["variance_eq20"] > accm[c] for c in _fixed(names))
+        )
+        findings["variance_eq20_finite"] = bool(np.isfinite(acc["variance_eq20"]).all())
+        findings["summary"]["variance eq. 20 as written / variance"] = round(
+            accm["variance_eq20"] / accm["variance"], 3
+        )
     # the same comparison repetition by repetition (the same seeds for every learner)
     diff = acc["variance"][:, -1] - acc[best_fixed][:, -1]
     n_reps = int(diff.size)

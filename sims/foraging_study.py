@@ -2,7 +2,8 @@
 
 One agent on a 5x5 grid; each episode holds 3 of 15 food types and 1 of 5
 predator types. Four of the 20 modules are activated per episode by the
-softmax scheduler of eq. 13 (temperature annealed 3 -> 0.01 over the run),
+softmax scheduler of eq. 13 (temperature annealed 3 -> 0.01 over
+``sched_anneal_episodes``, by default the whole run),
 or uniformly at random (the chapter's "random" learner, ``beta = 0.2``).
 Modules see only the summed reward of the active ones.
 
@@ -27,7 +28,7 @@ from sims.common import study_runner
 
 #: Version of the per-repetition result format (part of each job's fingerprint,
 #: so runs saved by older code are recomputed, not loaded).
-RESULT_VERSION = 3
+RESULT_VERSION = 4
 
 #: The study's settings: the chapter's values, modfit's choices, quick overrides.
 SETTINGS: dict[str, dict] = {
@@ -46,14 +47,15 @@ SETTINGS: dict[str, dict] = {
         "betas": [0.01, 0.1, 0.2, 0.5],
         "random_beta": 0.2,
         "alpha": 0.1,
-        "n_episodes": 100_000,
+        "n_episodes": 200_000,
     },
     "modfit": {
         "episode_len": 40,
         "predator_respawn_dist": 2,
         "gamma": 0.9,
         "tau": 0.2,
-        "episode_end": "terminal",
+        "episode_end": "timeout",
+        "sched_anneal_episodes": None,
         "q0": 0.0,
         "r0": 0.0,
         "n_reps": 3,
@@ -109,6 +111,7 @@ def agent_config(s: dict, agent: dict) -> AgentConfig:
         n_active=s["n_active"],
         sched_temp_start=s["sched_temp_start"],
         sched_temp_end=s["sched_temp_end"],
+        sched_anneal_episodes=s["sched_anneal_episodes"],
         **agent,
     )
 

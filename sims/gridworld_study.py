@@ -3,8 +3,11 @@
 Ten agents, each on its own 5x5 grid (Sutton & Barto's example 3.5 with
 rewards 20 and 10), see only the summed reward of the 3 to 7 agents active in
 each 30-step episode. Compared: fixed credit-assignment rates ``beta``, the
-variance-weighted rate (eq. 20, ``credit="variance"``) and the full Kalman
-filter over all agents' reward entries (``credit="kalman"``).
+variance-weighted rate (eq. 20, ``credit="variance"``) with modfit's
+observation-noise term ``sigma_obs2`` in its denominator (``variance``) and as
+the chapter writes it, ``sum_j P_j`` alone (``variance_eq20``,
+``sigma_obs2 = 0``), and the full Kalman filter over all agents' reward
+entries (``credit="kalman"``).
 
 Recorded per repetition: every episode's summed reward and per-agent reward
 and active set; the RMS error between each agent's learned ``Q`` and the
@@ -43,6 +46,7 @@ SETTINGS: dict[str, dict] = {
         "alpha": 0.1,
         "betas": [0.01, 0.1, 0.2, 0.4, 0.8],
         "credit_rules": ["fixed", "variance", "kalman"],
+        "eq20_sigma_obs2": 0.0,
     },
     "modfit": {
         "tau": 0.5,
@@ -80,6 +84,17 @@ def conditions(s: dict) -> list[tuple[str, dict]]:
                     "credit": "variance",
                     "p0": s["variance_p0"],
                     "sigma_obs2": s["variance_sigma_obs2"],
+                    "q": s["variance_q"],
+                },
+            )
+        )
+        out.append(
+            (
+                "variance_eq20",
+                {
+                    "credit": "variance",
+                    "p0": s["variance_p0"],
+                    "sigma_obs2": s["eq20_sigma_obs2"],
                     "q": s["variance_q"],
                 },
             )
