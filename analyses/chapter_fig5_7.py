@@ -33,6 +33,9 @@ FIG7_COLUMNS = 60
 N_BINS = 100
 #: Betas the chapter says learn the rewards.
 GOOD_BETAS = ("beta0.01", "beta0.1", "beta0.2")
+#: Correct modules (of 4) in the last tenth above which a learner "schedules" (modfit's
+#: threshold for fig. 6b; the random scheduler gets about 0.8).
+SCHEDULES_AT = 3.0
 
 
 def make(out_dir, quick: bool = False, seed: int = 0, progress: bool = True) -> dict:
@@ -134,6 +137,8 @@ def make(out_dir, quick: bool = False, seed: int = 0, progress: bool = True) -> 
         "all_good_betas_learn_rewards": bool(all(learn.values())),
         "beta05_does_not_learn_rewards": b05_fails,
         "random_earns_less_than_good_betas": random_less,
+        "learns_to_schedule": {c: bool(by[c]["correct_last10pct"] >= SCHEDULES_AT) for c in names},
+        "schedules_at": SCHEDULES_AT,
         "summary": {
             "r_rms initial -> final": {
                 c: f"{by[c]['r_rms_initial']:.3f} -> {by[c]['r_rms_final']:.3f}" for c in names
@@ -142,6 +147,9 @@ def make(out_dir, quick: bool = False, seed: int = 0, progress: bool = True) -> 
                 c: round(by[c]["reward_per_step_last10pct"], 3) for c in names
             },
             "correct modules last 10%": {c: round(by[c]["correct_last10pct"], 2) for c in names},
+            "q_rms visited initial -> final": {
+                c: f"{by[c]['q_rms_initial']:.2f} -> {by[c]['q_rms_final']:.2f}" for c in names
+            },
         },
         "settings": s,
         "provenance": provenance(study.SETTINGS),

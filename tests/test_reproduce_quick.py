@@ -101,6 +101,18 @@ def test_fig3_4_variance_weighting_beats_every_fixed_beta(fig3_4):
     assert acc["beta0.8"] < 0 < acc["beta0.1"]
 
 
+def test_fig3_4_eq20_as_written_is_run_beside_modfits(fig3_4):
+    out, f = fig3_4
+    acc = f["accumulated_reward_per_agent"]
+    assert f["settings"]["eq20_sigma_obs2"] == 0.0
+    assert f["provenance"]["eq20_sigma_obs2"] == "chapter"
+    assert f["provenance"]["variance_sigma_obs2"] == "modfit"
+    # sigma_obs2 = 0 keeps the P update well defined: finite, and it learns
+    assert f["variance_eq20_finite"]
+    assert f["variance_eq20_beats_every_fixed_beta"], acc
+    assert f["variance_eq20_over_variance"] == pytest.approx(acc["variance_eq20"] / acc["variance"])
+
+
 def test_fig5_7_reward_learning_and_scheduling(fig5_7):
     out, f = fig5_7
     assert f["all_good_betas_learn_rewards"], f["good_betas_learn_rewards"]
@@ -108,6 +120,11 @@ def test_fig5_7_reward_learning_and_scheduling(fig5_7):
     assert f["random_earns_less_than_good_betas"]
     per = f["per_condition"]
     assert per["random"]["correct_last10pct"] < per["beta0.1"]["correct_last10pct"]
+    # the 40-step limit is a time-out (Pardo et al. 2018); the value error falls
+    assert f["settings"]["episode_end"] == "timeout"
+    for c in ("beta0.01", "beta0.1", "beta0.2", "random"):
+        assert per[c]["q_rms_final"] < per[c]["q_rms_initial"], (c, per[c])
+    assert not f["learns_to_schedule"]["random"]
 
 
 def test_fig9_10_reward_estimates_approach_true_values(fig9_10):
