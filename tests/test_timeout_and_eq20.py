@@ -114,6 +114,22 @@ def test_fit_refuses_a_log_simulated_under_timeout():
     assert "\n" not in str(err.value)
 
 
+def test_modfit_fit_refuses_a_written_timeout_log_in_one_line(tmp_path, capsys):
+    from modfit.cli.main import main
+    from modfit.formats import write_log
+    from modfit.simulation import simulate_log
+
+    path = tmp_path / "timeout.csv"
+    write_log(simulate_log("gridworld", "modular", params={"episode_end": "timeout"},
+                           n_episodes=3, seed=1), path)
+    out = tmp_path / "fits.csv"
+    assert main(["fit", str(path), "--starts", "1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "episode_end='timeout'" in err and str(path) in err
+    assert len(err.splitlines()) == 1
+    assert not out.exists()
+
+
 def test_unknown_episode_end_is_refused():
     with pytest.raises(ModelSpecError, match="timeout"):
         AgentConfig(episode_end="time-limit")
@@ -176,3 +192,11 @@ def test_scheduler_anneals_over_its_own_length_then_holds():
 def test_anneal_length_must_be_positive():
     with pytest.raises(ModelSpecError, match="sched_anneal_episodes"):
         AgentConfig(sched_anneal_episodes=0)
+
+
+def test_anneal_length_round_trips_through_the_generator_record():
+    assert "sched_anneal_episodes" not in AgentConfig().as_dict()
+    assert AgentConfig(**AgentConfig().as_dict()) == AgentConfig()
+    cfg = AgentConfig(sched_anneal_episodes=500, episode_end="timeout")
+    assert cfg.as_dict()["sched_anneal_episodes"] == 500
+    assert AgentConfig(**cfg.as_dict()) == cfg

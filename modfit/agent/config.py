@@ -167,7 +167,15 @@ class AgentConfig:
         return replace(self, **params)
 
     def as_dict(self) -> dict:
+        """The settings as plain data (a log's generator record).
+
+        ``sched_anneal_episodes`` is left out at its default (None), so the
+        records of logs written before it existed stay byte for byte the same;
+        ``AgentConfig(**d)`` gives the same config either way.
+        """
         d = asdict(self)
+        if d["sched_anneal_episodes"] is None:
+            del d["sched_anneal_episodes"]
         if isinstance(d["gamma"], tuple):
             d["gamma"] = list(d["gamma"])
         return d
