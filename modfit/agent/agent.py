@@ -131,7 +131,14 @@ class ModularAgent:
         return self._actions.copy(), logp
 
     def learn(
-        self, obs, actions, active, G: float, own_rewards=None, last_step=False, next_obs=None
+        self,
+        obs,
+        actions,
+        active,
+        G: float,
+        own_rewards=None,
+        last_step: bool = False,
+        next_obs: np.ndarray | Sequence[int] | None = None,
     ) -> None:
         """Learn from the step's outcome (eqs. 14-20, 17-18).
 
