@@ -122,6 +122,7 @@ class EpisodeRunner:
             agent.credit, agent.terminal, agent.shared,
             SAME_MODULES if adapter.name == "same" else JOINT_MODULE, own_is_global,
             0, buffers.record is not None, 0, len(task.raw_state_fields), buffers.keep_stats,
+            agent.timeout,
         ], dtype=np.int64)
         self._n_actions = np.array([m.n_actions for m in task.modules], dtype=np.int64)
         self._record = record

@@ -28,7 +28,7 @@ import numpy as np
 from numba import njit
 
 from modfit.agent.config import HP_TAU
-from modfit.kernels.agent import act, learn_step
+from modfit.kernels.agent import act, learn_step, timeout_update
 
 SAME_MODULES, JOINT_MODULE = 0, 1
 
@@ -61,15 +61,19 @@ def episode_loop(observe, step, raw_state, agent, flags, rng, task_rng, world, a
     agent : tuple
         ``(Q, R, P, C, pend_s, pend_a, hp, gamma, n_actions)`` of
         :class:`modfit.agent.agent.ModularAgent`, updated in place.
-    flags : int64 [10]
+    flags : int64 [11]
         ``credit`` (the agent's credit rule code), ``terminal`` (episode-end
         rule), ``shared`` (one action), ``mapping`` (:data:`SAME_MODULES` or
         :data:`JOINT_MODULE`), ``own_is_global`` (agent modules learn ``G``
         as their own reward), ``max_steps`` (steps before truncation),
         ``record`` (write each step into row ``offset + t`` of ``rec``),
         ``offset``, ``n_raw_state`` (how many of the raw fields are the
-        state's; the rest are written by the task's ``step``) and
-        ``keep_stats`` (update the ``[M, S, A]`` statistics), in this order.
+        state's; the rest are written by the task's ``step``),
+        ``keep_stats`` (update the ``[M, S, A]`` statistics) and ``timeout``
+        (the time-limit rule of Pardo et al. 2018: an episode that ends at its
+        step limit bootstraps its last transitions on the observed final
+        state, :func:`modfit.kernels.agent.timeout_update`; one that ends at a
+        terminal state of the task does not), in this order.
     rng, task_rng : numpy.random.Generator
         The agent's generator (action draws) and the task's.
     world : tuple
@@ -102,6 +106,7 @@ def episode_loop(observe, step, raw_state, agent, flags, rng, task_rng, world, a
     offset = flags[7]
     n_raw_state = flags[8]
     keep_stats = flags[9] != 0
+    timeout = flags[10] != 0
     rec_states, rec_actions, rec_reward, rec_own, rec_logp, rec_raw = rec
     ep_module, visits, rsum, rsq = stats
     M = agent_active.shape[0]
@@ -150,8 +155,15 @@ def episode_loop(observe, step, raw_state, agent, flags, rng, task_rng, world, a
         last = done or t == max_steps - 1
         for i in range(M):
             own[i] = G if (own_is_global or mapping == JOINT_MODULE) else rewards[i]
+        timed_out = timeout and last and not done
         learn_step(Q, R, P, C, pend_s, pend_a, agent_obs, agent_actions, agent_active, G, own,
-                   hp, gamma, credit, last, terminal)
+                   hp, gamma, credit, last, terminal or (timeout and done))
+        if timed_out:  # bootstrap on the final state (observing draws no random number)
+            observe(world, task_obs)
+            if mapping == SAME_MODULES:
+                for i in range(M):
+                    agent_obs[i] = task_obs[i]
+            timeout_update(Q, R, pend_s, pend_a, agent_obs, agent_active, n_actions, hp, gamma)
         if keep_stats:
             truth = rewards if mapping == SAME_MODULES else own
             _record_stats(visits, rsum, rsq, agent_obs, agent_actions, agent_active, truth)

@@ -49,7 +49,9 @@ def play(task, agent, n_episodes: int, seed: int | np.random.SeedSequence | None
             next_obs, G, terminated, truncated, info = task.step(step_arg)
             own = np.asarray(info["module_rewards"], dtype=float)
             ended = bool(terminated or truncated)
-            agent.learn(obs, actions, active, G, own, ended)
+            # under episode_end="timeout" a step limit bootstraps on the state reached
+            agent.learn(obs, actions, active, G, own, ended,
+                        next_obs if ended and not terminated else None)
             steps.append(Step(
                 np.where(active, obs, -1), np.where(active, actions, -1), float(G), own,
                 float(logp), dict(info["raw"]),
