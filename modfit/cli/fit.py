@@ -17,7 +17,7 @@ def register(subparsers) -> None:
         "canonical CSV or MCAP, bimanual CSV, a plain bandit CSV (--columns) or a "
         "walkway VR folder. Writes one row per subject and model, plus a JSON sidecar.",
     )
-    p.add_argument("log", help="log file or folder")
+    p.add_argument("log", nargs="?", help="log file or folder")
     p.add_argument("--task", default=None, help="the log's task (checked; 'bandit' reads a "
                    "plain bandit CSV with --columns)")
     p.add_argument("--model", default=None,
@@ -50,7 +50,7 @@ def register(subparsers) -> None:
     p.add_argument("--workers", type=int, default=1,
                    help="fit subjects in this many processes (results do not depend on it)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", required=True, help="FITS.csv")
+    p.add_argument("--out", help="FITS.csv (required unless --list-models)")
     p.add_argument("--force", action="store_true", help="replace an existing --out")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=run)
@@ -88,6 +88,9 @@ def run(args) -> int:
             m = get_model(name)
             print(f"{name:22s} {m.description}")
         return 0
+    if args.log is None or args.out is None:
+        missing = [n for n, v in (("LOG", args.log), ("--out", args.out)) if v is None]
+        raise UserError(f"{' and '.join(missing)} required (or --list-models)")
     out = output_path(args.out, args.force, suffixes=(".csv",))
     if args.workers < 1:
         raise UserError(f"--workers {args.workers}: expected at least 1")
