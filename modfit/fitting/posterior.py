@@ -219,20 +219,11 @@ class PosteriorResult(FitResult):
 
 def write_netcdf(idata, path: str | os.PathLike) -> Path:
     """``idata.to_netcdf`` through a temporary file beside ``path`` and ``os.replace``."""
-    import tempfile
+    from modfit.formats.atomic import atomic_path
 
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         idata.to_netcdf(tmp, engine="h5netcdf")
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
     return path
 
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -180,28 +179,10 @@ class SubjectFit:
 
 def _atomic_write_text(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file and ``os.replace``."""
-    try:  # the shared helper of the formats layer, when present
-        from modfit.formats.atomic import atomic_write
-    except ImportError:  # pragma: no cover - formats/ always has it today
-        atomic_write = None
-    if atomic_write is not None:
-        with atomic_write(path, "w") as fh:
-            fh.write(text)
-        return
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    from modfit.formats.atomic import atomic_write
+
+    with atomic_write(path, "w") as fh:
+        fh.write(text)
 
 
 def _jsonable(obj: Any) -> Any:

@@ -1,4 +1,9 @@
-"""Write a file all at once or not at all."""
+"""Write a file all at once or not at all.
+
+:func:`atomic_write` gives an open file; :func:`atomic_path` gives a temporary
+path for writers that take a file name (netCDF, say). Either way the file
+appears at ``path`` only complete.
+"""
 
 from __future__ import annotations
 
@@ -42,17 +47,29 @@ def atomic_write(path: str | os.PathLike, mode: str = "w", **open_kwargs: Any) -
     """
     if mode not in ("w", "wb"):
         raise ValueError(f"atomic_write: mode must be 'w' or 'wb', got {mode!r}")
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
     if "b" not in mode:
         open_kwargs.setdefault("encoding", "utf-8")
         open_kwargs.setdefault("newline", "")
+    with atomic_path(path) as tmp, open(tmp, mode, **open_kwargs) as f:
+        yield f
+        f.flush()
+        os.fsync(f.fileno())
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[str]:
+    """A temporary path beside ``path``, moved onto ``path`` when the block ends well.
+
+    For writers that take a file name. If the block raises, the temporary
+    file is removed and an existing file at ``path`` is left untouched; the
+    permissions of a replaced file are kept.
+    """
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=folder)
+    os.close(fd)
     try:
-        with os.fdopen(fd, mode, **open_kwargs) as f:
-            yield f
-            f.flush()
-            os.fsync(f.fileno())
+        yield tmp
         if os.path.exists(path):
             # keep the permissions of the file being replaced
             with contextlib.suppress(OSError):
