@@ -80,3 +80,24 @@ def test_cli_nuts_fit_writes_csv_and_posterior(log, tmp_path, capsys):
     idata = az.from_netcdf(tmp_path / "FITS.nc")
     n_obs = int(idata.observed_data["n_obs"].sum())
     assert idata.log_likelihood["y"].sizes["obs"] == n_obs
+
+
+def test_hierarchical_posterior_recovers_simulated_bandit_parameters_as_well_as_eb():
+    """Simulated bandit subjects with known parameters: posterior means vs EB estimates."""
+    from modfit.simulation import simulate_log
+
+    rng = np.random.default_rng(11)
+    subjects = [f"s{i:02d}" for i in range(14)]
+    truth = pd.DataFrame({"alpha": rng.uniform(0.15, 0.6, len(subjects)),
+                          "tau": rng.uniform(0.15, 0.5, len(subjects))}, index=subjects)
+    sim = simulate_log("bandit", "bandit", n_subjects=len(subjects), subjects=subjects, seed=5,
+                       subject_params={s: dict(truth.loc[s]) for s in subjects})
+    common = dict(free=["alpha", "tau"], seed=3, progress=False)
+    hier = quiet_fit(sim, "bandit", sampler="nuts", hierarchical=True, chains=2, draws=250,
+                     tune=300, **common)
+    eb = quiet_fit(sim, "bandit", hierarchical=True, starts=2, **common)
+    for p in ("alpha", "tau"):
+        err_nuts = np.sqrt(((hier.params_.loc[subjects, p] - truth[p]) ** 2).mean())
+        err_eb = np.sqrt(((eb.params_.loc[subjects, p] - truth[p]) ** 2).mean())
+        print(f"{p}: RMSE posterior mean {err_nuts:.4f}, EB {err_eb:.4f}")
+        assert err_nuts <= 1.15 * err_eb + 0.01, (p, err_nuts, err_eb)
