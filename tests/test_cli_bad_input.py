@@ -217,3 +217,13 @@ def test_predict_with_an_unknown_or_absent_model(tmp_path, capsys, logs):
     refused(capsys, [*base, "--model", "bandt"], tmp_path / "p.csv", "bandt")
     refused(capsys, [*base, "--model", "modular"], tmp_path / "p.csv", "no fits of model",
             "'modular'")
+
+
+@pytest.mark.parametrize("param", ["alpha=True", "tau=false", "beta=[0.1,0.2]"])
+def test_simulate_param_that_is_not_a_number_is_refused(tmp_path, capsys, param):
+    out = tmp_path / "sim.csv"
+    assert main(["simulate", "bandit", "--subjects", "1", "--param", param,
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"--param {param.split('=')[0]}=" in err and "expected a number" in err
+    assert not out.exists()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
@@ -10,6 +11,9 @@ from modfit.errors import ModelSpecError
 
 CREDIT_RULES = ("fixed", "variance", "noise", "oracle", "kalman")
 EPISODE_END_RULES = ("terminal", "truncate", "timeout")
+#: Settings that must be numbers (a ``True`` given for one is refused, not read as 1).
+NUMERIC_FIELDS = ("alpha", "beta", "tau", "gamma", "p0", "sigma_obs2", "q", "q0", "r0",
+                  "n_active", "sched_temp_start", "sched_temp_end", "sched_anneal_episodes")
 SCHEDULERS = ("softmax", "random", "given", "oracle")
 
 # Indices into the packed float vector the kernels read (``AgentConfig.packed``).
@@ -106,6 +110,19 @@ class AgentConfig:
             )
         if self.scheduler not in SCHEDULERS:
             raise ModelSpecError(f"scheduler={self.scheduler!r}: expected one of {SCHEDULERS}")
+        for name in NUMERIC_FIELDS:
+            value = getattr(self, name)
+            many = name == "gamma" and isinstance(value, tuple | list | np.ndarray)
+            values = list(np.ravel(value)) if many else [value]
+            for v in values:
+                if v is None and name in ("n_active", "sched_anneal_episodes"):
+                    continue
+                if isinstance(v, bool) or not isinstance(v, numbers.Real):
+                    raise ModelSpecError(f"{name}={v!r}: expected a number")
+        if not isinstance(self.reset_each_episode, bool | np.bool_):
+            raise ModelSpecError(
+                f"reset_each_episode={self.reset_each_episode!r}: expected true or false"
+            )
         checks = {
             "alpha": (self.alpha, 0.0, 1.0),
             "beta": (self.beta, 0.0, 1.0),
