@@ -227,3 +227,11 @@ def test_simulate_param_that_is_not_a_number_is_refused(tmp_path, capsys, param)
     err = capsys.readouterr().err
     assert f"--param {param.split('=')[0]}=" in err and "expected a number" in err
     assert not out.exists()
+
+
+def test_simulate_expert_param_that_is_not_a_number_is_refused(tmp_path, capsys):
+    out = tmp_path / "walk.csv"
+    assert main(["simulate", "walkway", "--model", "walkway-expert", "--subjects", "1",
+                 "--episodes", "1", "--param", "kappa=True", "--out", str(out)]) == 2
+    assert "--param kappa=True: expected a number" in capsys.readouterr().err
+    assert not out.exists()

@@ -29,6 +29,7 @@ Which modules are active:
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass, field
 from itertools import combinations
 from types import SimpleNamespace
@@ -363,6 +364,9 @@ class ExpertModel:
                 f"model {self.name!r} has no parameter {unknown}; "
                 f"its parameters: {', '.join(p.name for p in declared)}"
             )
+        for name, value in params.items():
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise ModelSpecError(f"{name}={value!r}: expected a number")
         values.update(params)
         return values
 
