@@ -233,5 +233,5 @@ def test_simulate_expert_param_that_is_not_a_number_is_refused(tmp_path, capsys)
     out = tmp_path / "walk.csv"
     assert main(["simulate", "walkway", "--model", "walkway-expert", "--subjects", "1",
                  "--episodes", "1", "--param", "kappa=True", "--out", str(out)]) == 2
-    assert "--param kappa=True: expected a number" in capsys.readouterr().err
+    assert "--param kappa=True: expected a number" in capsys.readouterr().err  # not 1.0
     assert not out.exists()

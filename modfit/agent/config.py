@@ -118,7 +118,7 @@ class AgentConfig:
                 if v is None and name in ("n_active", "sched_anneal_episodes"):
                     continue
                 if isinstance(v, bool) or not isinstance(v, numbers.Real):
-                    raise ModelSpecError(f"{name}={v!r}: expected a number")
+                    raise ModelSpecError(f"{name}={v}: expected a number, got {v!r}")
         if not isinstance(self.reset_each_episode, bool | np.bool_):
             raise ModelSpecError(
                 f"reset_each_episode={self.reset_each_episode!r}: expected true or false"

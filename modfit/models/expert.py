@@ -366,7 +366,7 @@ class ExpertModel:
             )
         for name, value in params.items():
             if isinstance(value, bool) or not isinstance(value, numbers.Real):
-                raise ModelSpecError(f"{name}={value!r}: expected a number")
+                raise ModelSpecError(f"{name}={value}: expected a number, got {value!r}")
         values.update(params)
         return values
 
