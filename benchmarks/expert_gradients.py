@@ -14,7 +14,7 @@ disturb the figures less) of
 
 and the ratios: exact gradient over value, a central finite-difference gradient
 (``2k + 1`` values) over the exact one, and reference over compiled. Run:
-``python benchmarks/expert_gradients.py`` (``--quick`` for shorter timings).
+``python -m benchmarks.expert_gradients`` (``--quick`` for shorter timings).
 :func:`expert_cases` gives the same timed callables to other benchmarks.
 """
 
@@ -27,22 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.timing import per_call
 from modfit.kernels.reference import expert_grad as reference
 from modfit.models.expert import EXPERT_MODELS, module_sign
 
 VR = Path(__file__).resolve().parents[2] / "shared" / "data" / "walkway-vr"
-
-
-def per_call(fn: Callable[[], object], min_time: float) -> float:
-    """Seconds per call of ``fn`` (after one warm-up call), timed for at least ``min_time``."""
-    fn()
-    n, t0 = 0, time.thread_time()
-    while True:
-        fn()
-        n += 1
-        elapsed = time.thread_time() - t0
-        if elapsed >= min_time:
-            return elapsed / n
 
 
 def _reference_grad(model, spec, data) -> Callable[[np.ndarray], object]:
@@ -136,10 +125,10 @@ def main() -> None:
           f"{'ref':>9s} {'grad/value':>10s} {'FD/exact':>9s} {'ref/comp':>9s}")
     for name, c in cases.items():
         n = c["steps"]
-        tv = per_call(c["value"], t_min) / n * 1e9
-        tg = per_call(c["grad"], t_min) / n * 1e9
-        th = per_call(c["held"], t_min) / n * 1e9
-        tr = per_call(c["reference"], t_min / 2) / n * 1e9
+        tv = per_call(c["value"], t_min, clock=time.thread_time) / n * 1e9
+        tg = per_call(c["grad"], t_min, clock=time.thread_time) / n * 1e9
+        th = per_call(c["held"], t_min, clock=time.thread_time) / n * 1e9
+        tr = per_call(c["reference"], t_min / 2, clock=time.thread_time) / n * 1e9
         fd = (2 * c["k"] + 1) * tv
         print(f"{name:24s} {n:5d} {tv:8.1f} {tg:8.1f} {th:8.1f} {tr:9.1f} "
               f"{tg / tv:10.2f} {fd / tg:9.1f} {tr / tg:9.1f}")

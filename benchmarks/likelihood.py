@@ -36,6 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.timing import per_call
+
 ROOT = Path(__file__).resolve().parents[1]
 VR = ROOT.parent / "shared" / "data" / "walkway-vr"
 COLUMNS = "subject=subject,episode=block,choice=choice,reward=reward"
@@ -68,18 +70,6 @@ def write_bandit_csv(path: Path, n_subjects: int = 45, n_blocks: int = 20, block
 
 
 # -- 1. kernels ----------------------------------------------------------------------
-def per_call(fn, min_time: float) -> float:
-    """CPU seconds per call (CPU time: other work on the machine does not inflate it)."""
-    fn()  # compile / warm up
-    n, t0 = 0, time.process_time()
-    while True:
-        fn()
-        n += 1
-        elapsed = time.process_time() - t0
-        if elapsed >= min_time:
-            return elapsed / n
-
-
 def learner_case(model_name, log):
     from modfit.kernels.reference.agent import reference_loglik
     from modfit.models.registry import get_model

@@ -5,7 +5,7 @@ modfit parses CSV tables with the standard ``csv`` module
 rows, short rows and duplicated names are refused at the file line an editor
 shows. This prints the time of both parsers on the same table and their ratio,
 then the whole ``read_csv_log`` (parse + schema checks) per 1e5 steps. Run:
-``python benchmarks/read_csv.py`` (``--quick`` for a smaller log).
+``python -m benchmarks.read_csv`` (``--quick`` for a smaller log).
 """
 
 from __future__ import annotations
@@ -13,24 +13,15 @@ from __future__ import annotations
 import argparse
 import io
 import tempfile
-import time
 from pathlib import Path
 
 import pandas as pd
 
+from benchmarks.timing import best_of
 from modfit.formats import write_log
 from modfit.formats.csv_log import read_csv_log
 from modfit.formats.csv_table import parse_table
 from modfit.simulation import simulate_log
-
-
-def best_of(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def main() -> None:

@@ -1,6 +1,6 @@
 """Reading speed of a large log: validation and per-subject replay data, against pandas itself.
 
-Run: ``python benchmarks/validate.py [--steps N]``. Prints (measured in this one
+Run: ``python -m benchmarks.validate [--steps N]``. Prints (measured in this one
 run; the ratios are what to read, absolute times depend on the machine and its
 load):
 
@@ -16,11 +16,11 @@ each.)
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 import pandas as pd
 
+from benchmarks.timing import best_of
 from modfit.agent.spec import ModuleSpec
 from modfit.formats.log import BehaviourLog, LogMeta
 
@@ -43,15 +43,6 @@ def big_log(n_steps: int, ep_len: int = 20) -> pd.DataFrame:
             "info_logp": rng.standard_normal(n_steps),
         }
     )
-
-
-def best_of(fn, repeats: int = 3) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def main() -> None:

@@ -5,7 +5,7 @@ scene with 12 targets, 12 obstacles and a 22-waypoint path, as the human
 analysis does from every held-out origin (20 walks of 11 steps, about 2 m).
 Prints microseconds per walk step for the batch kernel, the single-walk
 wrapper and the reference, and their ratios. Run:
-``python benchmarks/walkway_rollout.py`` (``--quick`` for shorter timing).
+``python -m benchmarks.walkway_rollout`` (``--quick`` for shorter timing).
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 
+from benchmarks.timing import per_call
 from modfit.kernels.reference.walkway_rollout import rollout_reference
 from modfit.models.expert import EXPERT_MODELS
 from modfit.walkway_rollout import (
@@ -26,17 +27,6 @@ from modfit.walkway_rollout import (
     rollout,
     rollouts,
 )
-
-
-def per_call(fn, min_time: float) -> float:
-    fn()  # compile / warm up
-    n, t0 = 0, time.perf_counter()
-    while True:
-        fn()
-        n += 1
-        elapsed = time.perf_counter() - t0
-        if elapsed >= min_time:
-            return elapsed / n
 
 
 def main(argv=None) -> None:
@@ -55,11 +45,12 @@ def main(argv=None) -> None:
     scene = Scene(rng.uniform(-3, 3, (12, 2)), rng.uniform(-3, 3, (12, 2)), wp)
     K, n = 20, 11
     U = rng.uniform(0, 1, (K, n))
-    batch = per_call(lambda: rollouts(walker, scene, wp[0], 0.0, 0.19, n, U), min_time)
+    batch = per_call(lambda: rollouts(walker, scene, wp[0], 0.0, 0.19, n, U), min_time,
+                     clock=time.perf_counter)
     single = per_call(lambda: [rollout(walker, scene, wp[0], 0.0, 0.19, n, uniforms=U[k])
-                               for k in range(K)], min_time)
+                               for k in range(K)], min_time, clock=time.perf_counter)
     ref = per_call(lambda: [rollout_reference(walker, scene, wp[0], 0.0, 0.19, n, U[k], False)
-                            for k in range(K)], min_time)
+                            for k in range(K)], min_time, clock=time.perf_counter)
     steps = K * n
     print(f"{K} walks x {n} steps per origin (measured in this run; the machine may be shared)")
     print(f"  batch kernel   {1e6 * batch / steps:8.2f} us/step")
