@@ -18,8 +18,8 @@ LOG2PI = math.log(2 * math.pi)
 
 
 def without_gradient(spec: ModelSpec) -> ModelSpec:
-    """The same model, fitted by finite differences."""
-    return dataclasses.replace(spec, loglik_grad=None)
+    """The same model, fitted by finite differences (scipy's L-BFGS-B, no compiled path)."""
+    return dataclasses.replace(spec, loglik_grad=None, compiled=None)
 
 
 # -- Gaussian: mean and standard deviation --------------------------------------------

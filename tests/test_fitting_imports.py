@@ -33,8 +33,10 @@ def test_import_modfit_is_light_and_fit_stays_the_function():
 
 
 def test_fitting_path_loads_only_what_it_uses():
+    # scipy's optimiser is imported only by fits the compiled one does not run,
+    # numba only once a compiled kernel is called
     loaded = loaded_after("import modfit.fitting.optimize, modfit.fitting.hierarchical")
-    assert loaded == {"scipy"}, loaded
+    assert loaded == set(), loaded
 
 
 def test_convert_knows_every_readable_format():

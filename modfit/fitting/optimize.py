@@ -6,6 +6,10 @@ The optimiser is scipy's L-BFGS-B (``jac=True``) in the transformed
 central differences otherwise), from the starts of
 :mod:`modfit.fitting.starts`; :mod:`modfit.fitting.finish` turns the best start
 into a :class:`SubjectFit` (Laplace approximation, criteria, flags).
+Maximum-likelihood fits of a model with a compiled likelihood
+(``ModelSpec.compiled``) run all of a subject's starts in one compiled call
+instead (:mod:`modfit.fitting.compiled_starts`), with the same box and
+stopping rules.
 
 A start fails, with a message that says why, when its point is not finite,
 when the model is impossible there, when the likelihood raises, or when the
@@ -24,10 +28,10 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize
 
 from modfit.common import child_seeds
 from modfit.errors import ModelSpecError
+from modfit.fitting.compiled_starts import compiled_plan, run_compiled_starts
 from modfit.fitting.finish import StartRun, finish_fit
 from modfit.fitting.objective import PENALTY, NaturalPrior, Problem
 from modfit.fitting.results import FitResult, SubjectFit
@@ -72,6 +76,8 @@ def _one_start(problem: Problem, z0: np.ndarray, bounds, tol: float, maxiter: in
     if not np.isfinite(problem.logpost(z0)):
         return StartRun(None, -math.inf, False,
                         f"the model is impossible at the start ({_describe(problem, z0)})")
+    from scipy.optimize import minimize  # here: importing it costs 0.3 s of start-up
+
     r = minimize(problem.objective, z0, jac=True, method="L-BFGS-B", bounds=bounds,
                  options={"ftol": tol, "gtol": 1e-6, "maxiter": maxiter})
     z = np.asarray(r.x, dtype=float)
@@ -112,20 +118,27 @@ def _one_start(problem: Problem, z0: np.ndarray, bounds, tol: float, maxiter: in
 def run_starts(
     problem: Problem, Z0: np.ndarray, *, tol: float, maxiter: int
 ) -> tuple[StartRun | None, list[StartRun]]:
-    """Run L-BFGS-B from each row of ``Z0``; return the best run and all runs.
+    """Run L-BFGS-B (compiled or scipy's) from each row of ``Z0``; return the best and all runs.
 
     Each run records the likelihood values and gradients it computed.
     """
     bounds = z_bounds(problem.transform)
-    runs: list[StartRun] = []
-    for z0 in np.atleast_2d(Z0):
+
+    def one_start(z0: np.ndarray) -> StartRun:
         problem.reset_counts()
         try:
             run = _one_start(problem, z0, bounds, tol, maxiter)
         except Exception as e:  # a likelihood that raises fails this start only
             run = StartRun(None, -math.inf, False, f"{type(e).__name__}: {e}")
         run.n_fev, run.n_gev = problem.n_fev, problem.n_gev
-        runs.append(run)
+        return run
+
+    code = compiled_plan(problem)
+    if code is not None:
+        runs = run_compiled_starts(problem, Z0, code, tol=tol, maxiter=maxiter,
+                                   fallback=one_start)
+    else:
+        runs = [one_start(z0) for z0 in np.atleast_2d(Z0)]
     finite = [r for r in runs if r.z is not None and np.isfinite(r.logpost)]
     if not finite:
         return None, runs

@@ -32,9 +32,9 @@ from modfit.agent.config import (
 from modfit.agent.spec import ReplayData
 from modfit.errors import ModelSpecError
 from modfit.kernels import agent as kernels
-from modfit.kernels import agent_grad, agent_myopic
+from modfit.kernels import agent_grad, agent_myopic, learner_fit
 from modfit.models.parameters import Parameter
-from modfit.models.spec import ModelSpec
+from modfit.models.spec import CompiledLikelihood, ModelSpec
 from modfit.trajectory import Trajectory
 
 HP_INDEX = {
@@ -365,6 +365,16 @@ class AgentModel:
             )
             return ll, grad
 
+        def compiled_kernel(theta: np.ndarray, which: np.ndarray) -> int | None:
+            if not exact:
+                return None
+            if myopic_rule and gamma_col not in which and theta[gamma_col] == 0.0:
+                return learner_fit.KERNEL_MYOPIC
+            return learner_fit.KERNEL_REPLAY
+
+        def kernel_arrays(data: AgentData) -> tuple[np.ndarray, ...]:
+            return layout, base, data.dims, data.steps, data.rewards
+
         return ModelSpec(
             name=self.name,
             parameters=params,
@@ -373,6 +383,7 @@ class AgentModel:
             description=self.description,
             n_obs=lambda data: data.n_obs,
             loglik_grad=None if self.credit == "kalman" else loglik_grad,
+            compiled=CompiledLikelihood(compiled_kernel, kernel_arrays) if exact else None,
         )
 
     def step_logprobs(self, params: dict, data: AgentData) -> np.ndarray:

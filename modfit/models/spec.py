@@ -29,7 +29,7 @@ from modfit.common import did_you_mean
 from modfit.errors import ModelSpecError
 from modfit.models.parameters import Parameter
 
-__all__ = ["ModelSpec", "FreeParams", "default_n_obs"]
+__all__ = ["CompiledLikelihood", "ModelSpec", "FreeParams", "default_n_obs"]
 
 
 def default_n_obs(data: Any) -> int:
@@ -52,6 +52,27 @@ def default_n_obs(data: Any) -> int:
 
 def _closest(name: str, valid: Sequence[str]) -> str:
     return f"{did_you_mean(name, valid, cutoff=0.4)}; parameters are: {', '.join(valid)}"
+
+
+@dataclass(frozen=True)
+class CompiledLikelihood:
+    """A model's likelihood as the compiled optimiser calls it (:mod:`modfit.kernels.learner_fit`).
+
+    Parameters
+    ----------
+    kernel : callable
+        ``kernel(theta, which) -> int or None``: the code of the kernel
+        (``learner_fit.KERNEL_*``) that computes the log-likelihood and its
+        gradient with respect to ``theta[which]`` when the parameters at
+        ``which`` move and the others stay as in ``theta``; ``None`` when no
+        compiled kernel covers that case.
+    arrays : callable
+        ``arrays(data) -> (layout, base, dims, steps, rewards)``: one
+        subject's data as the kernel reads it.
+    """
+
+    kernel: Callable[[np.ndarray, np.ndarray], int | None]
+    arrays: Callable[[Any], tuple[np.ndarray, ...]]
 
 
 @dataclass(frozen=True)
@@ -84,6 +105,11 @@ class ModelSpec:
         in the order given), computed in one pass. Fitters and samplers use it
         when given; a model without it falls back to finite differences (MLE,
         MAP, EM) or is refused (NUTS).
+    compiled : CompiledLikelihood, optional
+        How the compiled optimiser reaches the model's value-and-gradient
+        kernel; maximum-likelihood fits then run every start of a subject in
+        one compiled call (:mod:`modfit.fitting.compiled_starts`). Without it
+        they use scipy's L-BFGS-B on ``loglik_grad``.
     """
 
     name: str
@@ -93,6 +119,7 @@ class ModelSpec:
     loglik_batch: Callable[[np.ndarray, Any], np.ndarray] | None = None
     n_obs: Callable[[Any], int] = field(default=default_n_obs)
     loglik_grad: Callable[[np.ndarray, Any, np.ndarray], tuple[float, np.ndarray]] | None = None
+    compiled: CompiledLikelihood | None = None
 
     def __post_init__(self) -> None:
         params = tuple(self.parameters)

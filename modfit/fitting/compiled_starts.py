@@ -1,0 +1,101 @@
+"""A subject's optimiser starts in one compiled call, when the model allows it.
+
+Maximum-likelihood fits of a model that declares a
+:class:`~modfit.models.spec.CompiledLikelihood` run every start through the
+compiled projected L-BFGS of :mod:`modfit.kernels.learner_fit`, on the box
+of :func:`~modfit.fitting.starts.z_bounds` and with the stopping rules of
+scipy's L-BFGS-B (``ftol``, ``gtol = 1e-6``, ``maxiter``). A start that this
+optimiser cannot finish cleanly (an impossible or non-finite start, a
+gradient that is not finite on the way, a line search that gives up away
+from a flat point) is re-run by :func:`modfit.fitting.optimize.run_starts`'s
+scipy path, which handles those cases and says how.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from modfit.fitting.finish import StartRun
+from modfit.fitting.objective import Problem
+from modfit.fitting.starts import Z_LIMIT
+
+__all__ = ["compiled_plan", "run_compiled_starts"]
+
+#: A line search that stopped where max |gradient| <= this * max(1, |objective|)
+#: counts as converged (as in :mod:`modfit.fitting.optimize`).
+FLAT_GRADIENT = 1e-4
+GTOL = 1e-6
+
+
+def _messages(lf) -> dict[int, str]:
+    return {
+        lf.CONVERGED_GTOL: "converged: projected gradient <= gtol (compiled L-BFGS)",
+        lf.CONVERGED_FTOL: "converged: relative reduction of the objective <= ftol "
+                           "(compiled L-BFGS)",
+        lf.MAXITER: "stopped: the iteration limit was reached (compiled L-BFGS)",
+        lf.LINE_SEARCH: "the line search gave up (compiled L-BFGS)",
+    }
+
+
+def compiled_plan(problem: Problem) -> int | None:
+    """The kernel code for ``problem``, or ``None`` when it must use scipy.
+
+    Only maximum-likelihood problems (no prior term) of models with a
+    :class:`~modfit.models.spec.CompiledLikelihood` covering the free set.
+    """
+    compiled = problem.view.spec.compiled
+    if compiled is None or problem.prior is not None:
+        return None
+    return compiled.kernel(problem.view.base, problem.view.index)
+
+
+def run_compiled_starts(
+    problem: Problem,
+    Z0: np.ndarray,
+    code: int,
+    *,
+    tol: float,
+    maxiter: int,
+    fallback: Callable[[np.ndarray], StartRun],
+) -> list[StartRun]:
+    """Every row of ``Z0`` in one compiled call; ``fallback(z0)`` re-runs what it cannot finish."""
+    from modfit.kernels import learner_fit as lf  # numba: only once a compiled fit runs
+
+    view, transform = problem.view, problem.transform
+    Z0 = np.ascontiguousarray(np.atleast_2d(Z0), dtype=np.float64)
+    n, k = Z0.shape
+    kinds = np.ascontiguousarray(transform.kind, dtype=np.int64)
+    z_hi = np.where(kinds == lf.NONE, np.inf, Z_LIMIT)
+    messages = _messages(lf)
+    layout, base, dims, steps, rewards = problem.view.spec.compiled.arrays(problem.data)
+    Z, G = np.empty((n, k)), np.empty((n, k))
+    f, status = np.empty(n), np.empty(n, dtype=np.int64)
+    evals, iters = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+    finite_rows = np.isfinite(Z0).all(axis=1)
+    lf.minimize_starts(
+        code, np.where(finite_rows[:, None], Z0, 0.0), kinds, transform.lower, transform.upper,
+        -z_hi, z_hi, view.base.copy(), np.ascontiguousarray(view.index, dtype=np.int64),
+        layout, base, dims, steps, rewards, tol, GTOL, maxiter, Z, G, f, status, evals, iters,
+    )
+    runs = []
+    for r in range(n):
+        s = int(status[r])
+        gmax = float(np.max(np.abs(G[r]))) if k else 0.0
+        flat = s == lf.LINE_SEARCH and gmax <= FLAT_GRADIENT * max(1.0, abs(f[r]))
+        if not finite_rows[r] or s in (lf.START_IMPOSSIBLE, lf.BAD_GRADIENT) or (
+            s == lf.LINE_SEARCH and not flat
+        ):
+            problem.reset_counts()
+            run = fallback(Z0[r])
+            run.n_fev, run.n_gev = problem.n_fev + int(evals[r]), problem.n_gev + int(evals[r])
+            run.message = f"{run.message} (re-run by scipy's L-BFGS-B)"
+        else:
+            msg = messages[s]
+            if flat:
+                msg = f"{msg} at a flat point (max |gradient| {gmax:.2g})"
+            run = StartRun(Z[r].copy(), -float(f[r]), s != lf.MAXITER, msg,
+                           n_fev=int(evals[r]), n_gev=int(evals[r]))
+        runs.append(run)
+    return runs

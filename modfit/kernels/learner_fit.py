@@ -1,0 +1,252 @@
+"""Every optimiser start of a learner's fit in one compiled call.
+
+scipy's L-BFGS-B drives its iterations from Python, about 20 us of Python
+per evaluation; a bandit subject's compiled likelihood and gradient cost
+about 6 us. Here the optimiser and the likelihood are both compiled, so all
+starts of a subject run without returning to Python.
+
+The optimiser is a projected L-BFGS (Nocedal & Wright 2006, algorithms 7.4
+and 3.1) in the transformed space of :mod:`modfit.fitting.transforms`, on
+the box ``z_lo <= z <= z_hi``:
+
+- **direction**: the two-loop recursion over the last ``MEMORY`` pairs
+  ``(s, y)``, scaled by ``s'y / y'y``, applied to the projected gradient
+  (zero where a coordinate sits on a bound and the gradient pushes outward);
+  those coordinates do not move. A direction that is not downhill resets
+  the memory to steepest descent.
+- **step**: backtracking along the projected path from ``t = 1`` (the first
+  iteration from ``min(1, 1 / |d|)``, as L-BFGS-B), Armijo's sufficient
+  decrease with ``C1``; a failed trial moves to the minimiser of the
+  quadratic through ``f(0)``, the slope and ``f(t)``, kept within
+  ``[0.1 t, 0.5 t]``; a non-finite value cuts ``t`` tenfold.
+- **memory**: a pair is kept when ``s'y > CURVATURE * y'y``.
+- **stops**: ``max |projected gradient| <= gtol``; the relative reduction
+  ``(f_old - f) / max(|f_old|, |f|, 1) <= ftol`` (L-BFGS-B's ``factr``
+  test) on a step from a fresh memory (a stall with memory first clears
+  it: along a flat ridge old pairs give short steps); ``maxiter``
+  iterations; a line search that fails ``MAX_TRIALS`` times.
+
+The objective is ``-loglik(x(z))`` of one of the learner kernels (``code``:
+:data:`KERNEL_MYOPIC` or :data:`KERNEL_REPLAY`, which share one signature)
+with the chain rule ``dx/dz`` applied once per evaluation. The plain-Python
+reference is :mod:`modfit.kernels.reference.learner_fit`; the tests compare
+the two iterate for iterate.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from modfit.kernels.agent_grad import replay_loglik_grad
+from modfit.kernels.agent_myopic import myopic_loglik_grad
+
+#: Which kernel the objective calls.
+KERNEL_MYOPIC, KERNEL_REPLAY = 0, 1
+#: Transform kinds (:mod:`modfit.fitting.transforms`): two bounds, lower, upper, none.
+BOTH, LOWER, UPPER, NONE = 0, 1, 2, 3
+
+#: Pairs ``(s, y)`` kept (L-BFGS-B's ``maxcor`` default).
+MEMORY = 10
+#: Armijo's constant.
+C1 = 1e-4
+#: A pair is kept when ``s'y > CURVATURE * y'y``.
+CURVATURE = 1e-10
+#: Line-search trials before it gives up.
+MAX_TRIALS = 40
+#: Above this ``exp`` overflows (as ``transforms._EXP_MAX``).
+EXP_MAX = 709.0
+
+#: How a start ended.
+CONVERGED_GTOL, CONVERGED_FTOL, MAXITER, LINE_SEARCH, START_IMPOSSIBLE, BAD_GRADIENT = range(6)
+
+
+@njit(cache=True, nogil=True)
+def to_natural(z, kinds, t_lo, t_hi, x, dx_dz):
+    """``x(z)`` and ``dx/dz`` elementwise, exactly as ``Transform.natural_and_dx_dz``."""
+    for i in range(z.shape[0]):
+        zi, kind, lo, hi = z[i], kinds[i], t_lo[i], t_hi[i]
+        if kind == BOTH:
+            e = math.exp(-abs(zi))
+            s = 1.0 / (1.0 + e) if zi >= 0 else e / (1.0 + e)
+            x[i] = min(lo + (hi - lo) * s, hi)
+            dx_dz[i] = (hi - lo) * s * (1.0 - s)
+        elif kind == NONE:
+            x[i] = zi
+            dx_dz[i] = 1.0
+        else:
+            e = math.inf if zi >= EXP_MAX else math.exp(zi)
+            if kind == LOWER:
+                x[i] = lo + e
+                dx_dz[i] = e
+            else:
+                x[i] = hi - e
+                dx_dz[i] = -e
+
+
+@njit(cache=True, nogil=True)
+def objective(code, z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
+              scratch, g_out):
+    """``-loglik(x(z))`` and its gradient in ``z`` (into ``g_out``); ``inf`` where impossible.
+
+    ``theta`` holds the held parameters; its free entries (``which``) are
+    overwritten. ``scratch`` is ``(3, k)``: ``x``, ``dx/dz`` and the kernel's
+    gradient.
+    """
+    x, dx_dz, g_x = scratch[0], scratch[1], scratch[2]
+    to_natural(z, kinds, t_lo, t_hi, x, dx_dz)
+    for i in range(z.shape[0]):
+        theta[which[i]] = x[i]
+    no_logp = np.empty(0)
+    if code == KERNEL_MYOPIC:
+        ll = myopic_loglik_grad(theta, which, layout, base, dims, steps, rewards, no_logp, g_x)
+    else:
+        ll = replay_loglik_grad(theta, which, layout, base, dims, steps, rewards, no_logp, g_x)
+    for i in range(z.shape[0]):
+        g_out[i] = -g_x[i] * dx_dz[i]
+    if not math.isfinite(ll):
+        return math.inf
+    return -ll
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _project(z, g, z_lo, z_hi, pg):
+    """The projected gradient into ``pg``; return its largest magnitude."""
+    top = 0.0
+    for i in range(z.shape[0]):
+        out = (z[i] <= z_lo[i] and g[i] > 0.0) or (z[i] >= z_hi[i] and g[i] < 0.0)
+        pg[i] = 0.0 if out else g[i]
+        top = max(top, abs(pg[i]))
+    return top
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _direction(pg, S, Y, rho, n_pairs, newest, alpha, d):
+    """``d = -H pg`` by the two-loop recursion; zero where ``pg`` is zero."""
+    k = pg.shape[0]
+    for i in range(k):
+        d[i] = pg[i]
+    m = S.shape[0]
+    for back in range(n_pairs):
+        j = (newest - back) % m
+        a = rho[j] * np.dot(S[j], d)
+        alpha[j] = a
+        for i in range(k):
+            d[i] -= a * Y[j, i]
+    if n_pairs > 0:
+        j = newest % m
+        scale = np.dot(S[j], Y[j]) / np.dot(Y[j], Y[j])
+        for i in range(k):
+            d[i] *= scale
+    for back in range(n_pairs - 1, -1, -1):
+        j = (newest - back) % m
+        b = rho[j] * np.dot(Y[j], d)
+        for i in range(k):
+            d[i] += (alpha[j] - b) * S[j, i]
+    for i in range(k):
+        d[i] = 0.0 if pg[i] == 0.0 else -d[i]
+
+
+@njit(cache=True, nogil=True)
+def minimize_start(code, z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims,
+                   steps, rewards, ftol, gtol, maxiter, z_out, g_out):
+    """One start: minimise from ``z0``; the end point into ``z_out``, its gradient ``g_out``.
+
+    Returns ``(f, status, evaluations, iterations)``.
+    """
+    k = z0.shape[0]
+    S, Y = np.zeros((MEMORY, k)), np.zeros((MEMORY, k))
+    rho, alpha = np.zeros(MEMORY), np.zeros(MEMORY)
+    scratch = np.empty((3, k))
+    z, g = z_out, g_out
+    pg, d, zt, gt = np.empty(k), np.empty(k), np.empty(k), np.empty(k)
+    dz, dg = np.empty(k), np.empty(k)
+    for i in range(k):
+        z[i] = min(max(z0[i], z_lo[i]), z_hi[i])
+    f = objective(code, z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
+                  scratch, g)
+    n_eval = 1
+    if not math.isfinite(f):
+        return f, START_IMPOSSIBLE, n_eval, 0
+    n_pairs, newest, fresh = 0, -1, False
+    for it in range(maxiter):
+        for i in range(k):
+            if not math.isfinite(g[i]):
+                return f, BAD_GRADIENT, n_eval, it
+        if _project(z, g, z_lo, z_hi, pg) <= gtol:
+            return f, CONVERGED_GTOL, n_eval, it
+        _direction(pg, S, Y, rho, n_pairs, newest, alpha, d)
+        if np.dot(d, pg) >= 0.0:
+            n_pairs = 0
+            for i in range(k):
+                d[i] = -pg[i]
+        t = 1.0
+        if it == 0:
+            t = min(1.0, 1.0 / math.sqrt(np.dot(d, d)))
+        accepted = False
+        ft = math.inf
+        for _ in range(MAX_TRIALS):
+            for i in range(k):
+                zt[i] = min(max(z[i] + t * d[i], z_lo[i]), z_hi[i])
+            ft = objective(code, zt, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps,
+                           rewards, scratch, gt)
+            n_eval += 1
+            for i in range(k):
+                dz[i] = zt[i] - z[i]
+            slope = np.dot(g, dz)
+            if math.isfinite(ft) and ft <= f + C1 * slope:
+                accepted = True
+                break
+            if not math.isfinite(ft):
+                t *= 0.1
+            else:
+                curv = ft - f - slope
+                t_new = 0.5 * t if curv <= 0.0 else -0.5 * slope * t / curv
+                t = min(max(t_new, 0.1 * t), 0.5 * t)
+        if not accepted:
+            return f, LINE_SEARCH, n_eval, it
+        for i in range(k):
+            dz[i] = zt[i] - z[i]
+            dg[i] = gt[i] - g[i]
+        sy, yy = np.dot(dz, dg), np.dot(dg, dg)
+        if sy > CURVATURE * yy and yy > 0.0:
+            newest = (newest + 1) % MEMORY
+            for i in range(k):
+                S[newest, i] = dz[i]
+                Y[newest, i] = dg[i]
+            rho[newest] = 1.0 / sy
+            n_pairs = min(n_pairs + 1, MEMORY)
+        reduction = f - ft
+        f_old = f
+        f = ft
+        for i in range(k):
+            z[i] = zt[i]
+            g[i] = gt[i]
+        if reduction > ftol * max(abs(f_old), abs(f), 1.0):
+            fresh = False
+        elif fresh or n_pairs == 0:
+            for i in range(k):
+                if not math.isfinite(g[i]):
+                    return f, BAD_GRADIENT, n_eval, it + 1
+            return f, CONVERGED_FTOL, n_eval, it + 1
+        else:  # confirm the stall from a fresh memory (a flat ridge stalls a stale one)
+            n_pairs, fresh = 0, True
+    return f, MAXITER, n_eval, maxiter
+
+
+@njit(cache=True, nogil=True)
+def minimize_starts(code, Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims,
+                    steps, rewards, ftol, gtol, maxiter, Z_out, G_out, f_out, status_out,
+                    evals_out, iters_out):
+    """:func:`minimize_start` from each row of ``Z0``; results row by row into the ``*_out``."""
+    for r in range(Z0.shape[0]):
+        f, status, n_eval, n_iter = minimize_start(
+            code, Z0[r], kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims, steps,
+            rewards, ftol, gtol, maxiter, Z_out[r], G_out[r],
+        )
+        f_out[r] = f
+        status_out[r] = status
+        evals_out[r] = n_eval
+        iters_out[r] = n_iter
