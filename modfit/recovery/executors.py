@@ -216,8 +216,15 @@ class DaskExecutor(Executor):
             n = int(n_workers) if n_workers is not None else (os.cpu_count() or 1)
             if n < 1:
                 raise UserError(f"--workers {n_workers}: expected at least 1")
+            import gc
+
             import dask
 
+            # a Client that failed to connect earlier is finalised by the garbage
+            # collector; if that happens while the new cluster's loop runner
+            # starts, its close() waits on the runner's lock forever (seen in
+            # the tests): finalise such Clients now
+            gc.collect()
             # a cold start (fresh venv, loaded machine) can take longer than the
             # default connect timeout; try once more before giving up
             with dask.config.set({"distributed.comm.timeouts.connect": "60s"}):
