@@ -5,9 +5,11 @@ Prints
 1. ns/step of each model's log-likelihood alone and with its exact gradient
    (the models' own ``spec.loglik`` / ``spec.loglik_grad``), against the plain
    Python reference, for the bandit, the bimanual models and the walkway expert;
-2. optimiser evaluations per start on a simulated bandit data set (45 subjects
-   x 200 trials in 20 blocks of 10, two arms, rewards in {-1, 0, 1, 2}, values
-   reset each block), with the exact gradient and with finite differences;
+2. optimiser evaluations per start and the fit's CPU time on a simulated
+   bandit data set (45 subjects x 200 trials in 20 blocks of 10, two arms,
+   rewards in {-1, 0, 1, 2}, values reset each block): the exact gradient
+   with the compiled L-BFGS (what ``modfit fit`` runs) and with scipy's
+   L-BFGS-B, and finite differences;
 3. the whole process ``python -m modfit fit data.csv --task bandit --columns ...
    --starts 5`` on that data set: the first run with an empty numba cache
    (compiles) and later runs (cached kernels);
@@ -36,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.timing import per_call
+from benchmarks.timing import best_of, per_call
 
 ROOT = Path(__file__).resolve().parents[1]
 VR = ROOT.parent / "shared" / "data" / "walkway-vr"
@@ -152,21 +154,25 @@ def evaluations_table(bandit_log) -> None:
     spec = m.spec(bandit_log.meta)
     datasets, _, _ = prepare_datasets(m, bandit_log)
     free = m.default_free_for(bandit_log.meta)
-    variants = {"finite differences": dataclasses.replace(spec, loglik_grad=None)}
+    variants = {}
+    if spec.compiled is not None:
+        variants["exact, compiled L-BFGS"] = spec
     if spec.loglik_grad is not None:
-        variants = {"exact gradient": spec, **variants}
-    else:
-        print("   (the bandit model has no loglik_grad yet: finite differences only)")
+        variants["exact, scipy L-BFGS-B"] = dataclasses.replace(spec, compiled=None)
+    variants["finite differences"] = dataclasses.replace(spec, loglik_grad=None, compiled=None)
     print(f"\n2. optimiser work per start, bandit, {len(datasets)} subjects x 5 starts, in process")
-    print(f"{'gradient':20s} {'values/start':>13s} {'gradients/start':>16s} {'sum loglik':>12s} "
-          f"{'fit CPU s':>11s}")
+    print(f"{'gradient, optimiser':24s} {'values/start':>13s} {'gradients/start':>16s} "
+          f"{'sum loglik':>12s} {'fit CPU s':>10s} {'ratio':>6s}")
+    first = None
     for label, s in variants.items():
+        fit_subjects(s, dict(list(datasets.items())[:1]), free=free, starts=5, progress=False)
         t0 = time.process_time()
         r = fit_subjects(s, datasets, free=free, starts=5, progress=False)
         elapsed = time.process_time() - t0
+        first = first or elapsed
         ev = r.evaluations()
-        print(f"{label:20s} {ev['mean_fev_per_start']:13.1f} {ev['mean_gev_per_start']:16.1f} "
-              f"{r.loglik_.sum():12.3f} {elapsed:11.2f}")
+        print(f"{label:24s} {ev['mean_fev_per_start']:13.1f} {ev['mean_gev_per_start']:16.1f} "
+              f"{r.loglik_.sum():12.3f} {elapsed:10.3f} {elapsed / first:5.1f}x")
 
 
 # -- 3. the whole process ---------------------------------------------------------------
@@ -243,6 +249,19 @@ def import_table(repeats: int) -> None:
     print("   (modfit.fit loads scipy.optimize, pandas, and with the model registry numba)")
 
 
+def machine_seconds() -> float:
+    """Best of 3 wall seconds of 10^6 pure-Python additions: how fast this machine is.
+
+    Printed so that figures from different machines can be compared.
+    """
+    def loop() -> None:
+        s = 0
+        for i in range(1_000_000):
+            s += i
+
+    return best_of(loop, 3)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repetitions")
@@ -253,7 +272,8 @@ def main() -> None:
     from modfit.formats.bandit_csv import read_bandit_csv
 
     print(f"modfit benchmark of {Path(modfit.__file__).parent}, {os.cpu_count()} cores, "
-          f"load average {', '.join(f'{v:.1f}' for v in os.getloadavg())}\n")
+          f"load average {', '.join(f'{v:.1f}' for v in os.getloadavg())}; "
+          f"10^6 Python additions take {machine_seconds():.3f} s\n")
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         csv = tmp / "bandit.csv"
