@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from modfit.fit import prepare_datasets
-from modfit.fitting.objective import Problem
+from modfit.fitting.compiled_starts import prior_rows
+from modfit.fitting.objective import GaussianPrior, Problem
 from modfit.fitting.optimize import fit_subject, fit_subjects
 from modfit.fitting.starts import Z_LIMIT, start_points
 from modfit.fitting.transforms import Transform
@@ -59,7 +60,7 @@ def test_reference_reports_an_impossible_start_and_the_iteration_limit():
 
 
 # -- one learner subject as the compiled objective sees it -------------------------------
-def subject_problem(model_name: str, seed: int, settings=None):
+def subject_problem(model_name: str, seed: int, settings=None, gaussian=False):
     m = get_model(model_name)
     task = "bandit" if model_name == "bandit" else "bimanual"
     log = simulate_log(task, model_name, n_subjects=1, seed=seed, task_settings=settings)
@@ -67,7 +68,11 @@ def subject_problem(model_name: str, seed: int, settings=None):
     datasets, _, _ = prepare_datasets(m, log)
     view = spec.select(m.default_free_for(log.meta))
     transform = Transform.for_params(view.parameters)
-    problem = Problem(view, next(iter(datasets.values())), transform)
+    prior = None
+    if gaussian:
+        A = np.random.default_rng(seed).normal(0.0, 0.5, (view.k, view.k))
+        prior = GaussianPrior(np.linspace(-1.0, 0.5, view.k), A @ A.T + np.eye(view.k))
+    problem = Problem(view, next(iter(datasets.values())), transform, prior)
     code = spec.compiled.kernel(view.base, view.index)
     return problem, code
 
@@ -82,19 +87,19 @@ def compiled_objective(problem: Problem, code: int):
     def fun(z):
         g = np.empty(view.k)
         f = lf.objective(code, np.asarray(z, dtype=float), kinds, t.lower, t.upper, theta,
-                         view.index, *arrays, scratch, g)
+                         view.index, *arrays, prior_rows(problem), scratch, g)
         return f, g
 
     return fun, kinds
 
 
-CASES = [("bandit", None), ("bimanual-credit", {"feedback": "summed"}),
-         ("bimanual-decomposed", None)]
+CASES = [("bandit", None, False), ("bimanual-credit", {"feedback": "summed"}, False),
+         ("bimanual-decomposed", None, True)]
 
 
-@pytest.mark.parametrize(("model", "settings"), CASES)
-def test_compiled_objective_is_the_fitters_objective(model, settings):
-    problem, code = subject_problem(model, 3, settings)
+@pytest.mark.parametrize(("model", "settings", "gaussian"), CASES)
+def test_compiled_objective_is_the_fitters_objective(model, settings, gaussian):
+    problem, code = subject_problem(model, 3, settings, gaussian)
     fun, _ = compiled_objective(problem, code)
     rng = np.random.default_rng(0)
     for z in rng.uniform(-2.0, 2.0, (5, problem.view.k)):
@@ -104,9 +109,9 @@ def test_compiled_objective_is_the_fitters_objective(model, settings):
         np.testing.assert_allclose(g, expected_g, rtol=1e-10, atol=1e-12)
 
 
-@pytest.mark.parametrize(("model", "settings"), CASES)
-def test_compiled_optimiser_matches_the_reference_iterate_for_iterate(model, settings):
-    problem, code = subject_problem(model, 4, settings)
+@pytest.mark.parametrize(("model", "settings", "gaussian"), CASES)
+def test_compiled_optimiser_matches_the_reference_iterate_for_iterate(model, settings, gaussian):
+    problem, code = subject_problem(model, 4, settings, gaussian)
     fun, kinds = compiled_objective(problem, code)
     z_hi = np.where(kinds == lf.NONE, np.inf, Z_LIMIT)
     Z0 = start_points(problem.view, problem.transform, 4, np.random.default_rng(1))
@@ -116,8 +121,8 @@ def test_compiled_optimiser_matches_the_reference_iterate_for_iterate(model, set
     f, status = np.empty(n), np.empty(n, dtype=np.int64)
     evals, iters = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
     lf.minimize_starts(code, Z0, kinds, t.lower, t.upper, -z_hi, z_hi, view.base.copy(),
-                       view.index, *view.spec.compiled.arrays(problem.data), TOL, GTOL, MAXITER,
-                       Z, G, f, status, evals, iters)
+                       view.index, *view.spec.compiled.arrays(problem.data), prior_rows(problem),
+                       TOL, GTOL, MAXITER, Z, G, f, status, evals, iters)
     for r in range(n):
         expected = ref.minimize(fun, Z0[r], -z_hi, z_hi, ftol=TOL, gtol=GTOL, maxiter=MAXITER)
         assert (status[r], evals[r], iters[r]) == (expected.status, expected.n_eval,
@@ -129,7 +134,11 @@ def test_compiled_optimiser_matches_the_reference_iterate_for_iterate(model, set
 # -- fits: the compiled path against scipy's -----------------------------------------------
 def bandit_datasets(n_subjects: int = 6, seed: int = 5):
     m = get_model("bandit")
-    log = simulate_log("bandit", "bandit", n_subjects=n_subjects, seed=seed)
+    rng = np.random.default_rng(seed)
+    subject_params = {f"s{i:02d}": {"alpha": rng.uniform(0.15, 0.6), "tau": rng.uniform(0.3, 1.5)}
+                      for i in range(n_subjects)}
+    log = simulate_log("bandit", "bandit", subjects=list(subject_params), seed=seed,
+                       subject_params=subject_params)
     spec = m.spec(log.meta)
     datasets, _, _ = prepare_datasets(m, log)
     return spec, datasets, m.default_free_for(log.meta)
@@ -164,6 +173,17 @@ def test_a_start_the_compiled_optimiser_cannot_take_is_re_run_by_scipy():
     assert run_messages.error is not None
     assert "the start is not finite" in run_messages.error
     assert "re-run by scipy" in run_messages.error
+
+
+def test_hierarchical_fits_run_their_e_steps_compiled():
+    from modfit.fitting.hierarchical import fit_hierarchical
+
+    spec, datasets, free = bandit_datasets(8, seed=7)
+    kwargs = dict(free=free, starts=2, progress=False)
+    compiled = fit_hierarchical(spec, datasets, **kwargs)
+    scipy_exact = fit_hierarchical(dataclasses.replace(spec, compiled=None), datasets, **kwargs)
+    assert all("compiled L-BFGS" in f.message for f in compiled.fits)
+    np.testing.assert_allclose(compiled.group_["mu_z"], scipy_exact.group_["mu_z"], atol=1e-3)
 
 
 def test_map_fits_keep_scipy_and_the_iteration_limit_is_reported():

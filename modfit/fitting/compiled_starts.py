@@ -1,6 +1,6 @@
 """A subject's optimiser starts in one compiled call, when the model allows it.
 
-Maximum-likelihood fits of a model that declares a
+Maximum-likelihood fits (and EM's E-steps) of a model that declares a
 :class:`~modfit.models.spec.CompiledLikelihood` run every start through the
 compiled projected L-BFGS of :mod:`modfit.kernels.learner_fit`, on the box
 of :func:`~modfit.fitting.starts.z_bounds` and with the stopping rules of
@@ -18,7 +18,7 @@ from collections.abc import Callable
 import numpy as np
 
 from modfit.fitting.finish import StartRun
-from modfit.fitting.objective import Problem
+from modfit.fitting.objective import GaussianPrior, Problem
 from modfit.fitting.starts import Z_LIMIT
 
 __all__ = ["compiled_plan", "run_compiled_starts"]
@@ -42,13 +42,28 @@ def _messages(lf) -> dict[int, str]:
 def compiled_plan(problem: Problem) -> int | None:
     """The kernel code for ``problem``, or ``None`` when it must use scipy.
 
-    Only maximum-likelihood problems (no prior term) of models with a
-    :class:`~modfit.models.spec.CompiledLikelihood` covering the free set.
+    Maximum-likelihood problems and EM's E-step (a Gaussian prior on ``z``)
+    of models with a :class:`~modfit.models.spec.CompiledLikelihood`
+    covering the free set; MAP fits (natural-scale priors) use scipy.
     """
     compiled = problem.view.spec.compiled
-    if compiled is None or problem.prior is not None:
+    if compiled is None or not (problem.prior is None or isinstance(problem.prior, GaussianPrior)):
         return None
     return compiled.kernel(problem.view.base, problem.view.index)
+
+
+def prior_rows(problem: Problem) -> np.ndarray:
+    """The prior as :func:`modfit.kernels.learner_fit.objective` reads it."""
+    k = problem.view.k
+    prior = problem.prior
+    if prior is None:
+        return np.empty((0, k))
+    assert isinstance(prior, GaussianPrior)
+    rows = np.zeros((k + 2, k))
+    rows[0] = prior.mu
+    rows[1:k + 1] = prior.precision
+    rows[k + 1, 0] = prior.log_const
+    return rows
 
 
 def run_compiled_starts(
@@ -77,7 +92,8 @@ def run_compiled_starts(
     lf.minimize_starts(
         code, np.where(finite_rows[:, None], Z0, 0.0), kinds, transform.lower, transform.upper,
         -z_hi, z_hi, view.base.copy(), np.ascontiguousarray(view.index, dtype=np.int64),
-        layout, base, dims, steps, rewards, tol, GTOL, maxiter, Z, G, f, status, evals, iters,
+        layout, base, dims, steps, rewards, prior_rows(problem), tol, GTOL, maxiter, Z, G, f,
+        status, evals, iters,
     )
     runs = []
     for r in range(n):

@@ -99,6 +99,16 @@ class GaussianPrior:
         self._Linv = np.linalg.inv(L)
         self._precision = self._Linv.T @ self._Linv
 
+    @property
+    def precision(self) -> np.ndarray:
+        """``cov^-1``."""
+        return self._precision
+
+    @property
+    def log_const(self) -> float:
+        """The log normalising constant, ``-(k log 2 pi + log det cov) / 2``."""
+        return self._const
+
     def __call__(self, Z: np.ndarray) -> np.ndarray:
         """Log density at the rows of ``Z``."""
         d = (np.atleast_2d(Z) - self.mu) @ self._Linv.T

@@ -28,7 +28,8 @@ the box ``z_lo <= z <= z_hi``:
 
 The objective is ``-loglik(x(z))`` of one of the learner kernels (``code``:
 :data:`KERNEL_MYOPIC` or :data:`KERNEL_REPLAY`, which share one signature)
-with the chain rule ``dx/dz`` applied once per evaluation. The plain-Python
+with the chain rule ``dx/dz`` applied once per evaluation, minus, in EM's
+E-step, the log density of the group's Gaussian on ``z``. The plain-Python
 reference is :mod:`modfit.kernels.reference.learner_fit`; the tests compare
 the two iterate for iterate.
 """
@@ -88,11 +89,15 @@ def to_natural(z, kinds, t_lo, t_hi, x, dx_dz):
 
 @njit(cache=True, nogil=True)
 def objective(code, z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
-              scratch, g_out):
-    """``-loglik(x(z))`` and its gradient in ``z`` (into ``g_out``); ``inf`` where impossible.
+              prior, scratch, g_out):
+    """``-loglik(x(z)) - logprior(z)`` and its gradient in ``z`` (into ``g_out``).
 
-    ``theta`` holds the held parameters; its free entries (``which``) are
-    overwritten. ``scratch`` is ``(3, k)``: ``x``, ``dx/dz`` and the kernel's
+    Returns ``inf`` where the model is impossible. ``theta`` holds the held
+    parameters; its free entries (``which``) are overwritten. ``prior`` is
+    ``(k + 2, k)``: empty rows (shape ``(0, k)``) for none, else a Gaussian on
+    ``z`` (the group prior of EM's E-step): row 0 its mean, rows ``1..k``
+    its precision matrix, and ``prior[k + 1, 0]`` its log normalising
+    constant. ``scratch`` is ``(3, k)``: ``x``, ``dx/dz`` and the kernel's
     gradient.
     """
     x, dx_dz, g_x = scratch[0], scratch[1], scratch[2]
@@ -104,11 +109,23 @@ def objective(code, z, kinds, t_lo, t_hi, theta, which, layout, base, dims, step
         ll = myopic_loglik_grad(theta, which, layout, base, dims, steps, rewards, no_logp, g_x)
     else:
         ll = replay_loglik_grad(theta, which, layout, base, dims, steps, rewards, no_logp, g_x)
-    for i in range(z.shape[0]):
+    k = z.shape[0]
+    for i in range(k):
         g_out[i] = -g_x[i] * dx_dz[i]
     if not math.isfinite(ll):
         return math.inf
-    return -ll
+    f = -ll
+    if prior.shape[0] > 0:
+        # -log N(z; mu, P^-1) = -const + (z - mu)' P (z - mu) / 2, gradient P (z - mu)
+        quad = 0.0
+        for i in range(k):
+            row = 0.0
+            for j in range(k):
+                row += prior[1 + i, j] * (z[j] - prior[0, j])
+            g_out[i] += row
+            quad += (z[i] - prior[0, i]) * row
+        f += 0.5 * quad - prior[k + 1, 0]
+    return f
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -151,7 +168,7 @@ def _direction(pg, S, Y, rho, n_pairs, newest, alpha, d):
 
 @njit(cache=True, nogil=True)
 def minimize_start(code, z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims,
-                   steps, rewards, ftol, gtol, maxiter, z_out, g_out):
+                   steps, rewards, prior, ftol, gtol, maxiter, z_out, g_out):
     """One start: minimise from ``z0``; the end point into ``z_out``, its gradient ``g_out``.
 
     Returns ``(f, status, evaluations, iterations)``.
@@ -166,7 +183,7 @@ def minimize_start(code, z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout
     for i in range(k):
         z[i] = min(max(z0[i], z_lo[i]), z_hi[i])
     f = objective(code, z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
-                  scratch, g)
+                  prior, scratch, g)
     n_eval = 1
     if not math.isfinite(f):
         return f, START_IMPOSSIBLE, n_eval, 0
@@ -191,7 +208,7 @@ def minimize_start(code, z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout
             for i in range(k):
                 zt[i] = min(max(z[i] + t * d[i], z_lo[i]), z_hi[i])
             ft = objective(code, zt, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps,
-                           rewards, scratch, gt)
+                           rewards, prior, scratch, gt)
             n_eval += 1
             for i in range(k):
                 dz[i] = zt[i] - z[i]
@@ -238,13 +255,13 @@ def minimize_start(code, z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout
 
 @njit(cache=True, nogil=True)
 def minimize_starts(code, Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims,
-                    steps, rewards, ftol, gtol, maxiter, Z_out, G_out, f_out, status_out,
+                    steps, rewards, prior, ftol, gtol, maxiter, Z_out, G_out, f_out, status_out,
                     evals_out, iters_out):
     """:func:`minimize_start` from each row of ``Z0``; results row by row into the ``*_out``."""
     for r in range(Z0.shape[0]):
         f, status, n_eval, n_iter = minimize_start(
             code, Z0[r], kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims, steps,
-            rewards, ftol, gtol, maxiter, Z_out[r], G_out[r],
+            rewards, prior, ftol, gtol, maxiter, Z_out[r], G_out[r],
         )
         f_out[r] = f
         status_out[r] = status
