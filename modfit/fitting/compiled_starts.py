@@ -84,7 +84,9 @@ def run_compiled_starts(
     kinds = np.ascontiguousarray(transform.kind, dtype=np.int64)
     z_hi = np.where(kinds == lf.NONE, np.inf, Z_LIMIT)
     messages = _messages(lf)
-    layout, base, dims, steps, rewards = problem.view.spec.compiled.arrays(problem.data)
+    compiled = view.spec.compiled
+    assert compiled is not None
+    layout, base, dims, steps, rewards = compiled.arrays(problem.data)
     Z, G = np.empty((n, k)), np.empty((n, k))
     f, status = np.empty(n), np.empty(n, dtype=np.int64)
     evals, iters = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)

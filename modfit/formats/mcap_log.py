@@ -134,8 +134,10 @@ def write_mcap_log(log: BehaviourLog, path: str | os.PathLike, *, episodes: bool
         compression = CompressionType.NONE
 
     if n:
-        subj = steps["subject"].to_numpy(dtype=object)
-        ep = steps["episode"].to_numpy()
+        # as text: a log written unvalidated may hold missing values (pandas' NA
+        # does not compare to a bool)
+        subj = steps["subject"].astype(str).to_numpy()
+        ep = steps["episode"].astype(str).to_numpy()
         starts = set(
             np.flatnonzero(np.r_[True, (subj[1:] != subj[:-1]) | (ep[1:] != ep[:-1])]).tolist()
         )

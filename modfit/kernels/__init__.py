@@ -28,6 +28,9 @@ module                          kernels
                                 through value iteration for ``-vi``)
 ``walkway_rollout``             a fitted expert walker stepped through a
                                 recorded walkway scene
+``learner_fit``                 every optimiser start of a learner's fit in
+                                one call: a projected L-BFGS on the
+                                exact-gradient kernels
 ==============================  ===============================================
 
 ``modfit.kernels.reference`` mirrors this package file for file: the

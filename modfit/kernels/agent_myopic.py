@@ -347,12 +347,15 @@ def myopic_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_ou
                     s = num / e_a
                     product *= s
                     q_a = Q[row + a]
+                    inv_num = itau / num
                     for b in range(nA):
-                        p = E[row + b] / num
+                        if b == a:  # x_a = 0 and d x_a = 0: no term
+                            continue
+                        p = E[row + b] * inv_num
                         x_b = (Q[row + b] - q_a) * itau
                         for k in range(K):
                             d_x = dQ[row + b, k] - dQ[row + a, k]
-                            grad_out[k] -= p * (d_x - x_b * d_tau[k]) * itau
+                            grad_out[k] -= p * (d_x - x_b * d_tau[k])
                 else:
                     top = _offsets(Q, steps, t, lo, hi, M, a, nA, itau, x)
                     for b in range(nA):

@@ -373,6 +373,7 @@ class AgentModel:
             return learner_fit.KERNEL_REPLAY
 
         def kernel_arrays(data: AgentData) -> tuple[np.ndarray, ...]:
+            assert data.dims is not None and data.steps is not None and data.rewards is not None
             return layout, base, data.dims, data.steps, data.rewards
 
         return ModelSpec(
