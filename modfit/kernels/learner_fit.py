@@ -87,9 +87,9 @@ def to_natural(z, kinds, t_lo, t_hi, x, dx_dz):
                 dx_dz[i] = -e
 
 
-@njit(cache=True, nogil=True)
-def objective(code, z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
-              prior, scratch, g_out):
+@njit(cache=True, nogil=True, inline="always")
+def _objective(kernel, z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
+               prior, scratch, g_out):
     """``-loglik(x(z)) - logprior(z)`` and its gradient in ``z`` (into ``g_out``).
 
     Returns ``inf`` where the model is impossible. ``theta`` holds the held
@@ -104,11 +104,7 @@ def objective(code, z, kinds, t_lo, t_hi, theta, which, layout, base, dims, step
     to_natural(z, kinds, t_lo, t_hi, x, dx_dz)
     for i in range(z.shape[0]):
         theta[which[i]] = x[i]
-    no_logp = np.empty(0)
-    if code == KERNEL_MYOPIC:
-        ll = myopic_loglik_grad(theta, which, layout, base, dims, steps, rewards, no_logp, g_x)
-    else:
-        ll = replay_loglik_grad(theta, which, layout, base, dims, steps, rewards, no_logp, g_x)
+    ll = kernel(theta, which, layout, base, dims, steps, rewards, np.empty(0), g_x)
     k = z.shape[0]
     for i in range(k):
         g_out[i] = -g_x[i] * dx_dz[i]
@@ -166,8 +162,8 @@ def _direction(pg, S, Y, rho, n_pairs, newest, alpha, d):
         d[i] = 0.0 if pg[i] == 0.0 else -d[i]
 
 
-@njit(cache=True, nogil=True)
-def minimize_start(code, z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims,
+@njit(cache=True, nogil=True, inline="always")
+def _minimize_start(kernel, z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims,
                    steps, rewards, prior, ftol, gtol, maxiter, z_out, g_out):
     """One start: minimise from ``z0``; the end point into ``z_out``, its gradient ``g_out``.
 
@@ -182,7 +178,7 @@ def minimize_start(code, z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout
     dz, dg = np.empty(k), np.empty(k)
     for i in range(k):
         z[i] = min(max(z0[i], z_lo[i]), z_hi[i])
-    f = objective(code, z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
+    f = _objective(kernel, z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
                   prior, scratch, g)
     n_eval = 1
     if not math.isfinite(f):
@@ -207,7 +203,7 @@ def minimize_start(code, z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout
         for _ in range(MAX_TRIALS):
             for i in range(k):
                 zt[i] = min(max(z[i] + t * d[i], z_lo[i]), z_hi[i])
-            ft = objective(code, zt, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps,
+            ft = _objective(kernel, zt, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps,
                            rewards, prior, scratch, gt)
             n_eval += 1
             for i in range(k):
@@ -253,17 +249,73 @@ def minimize_start(code, z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout
     return f, MAXITER, n_eval, maxiter
 
 
-@njit(cache=True, nogil=True)
-def minimize_starts(code, Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims,
-                    steps, rewards, prior, ftol, gtol, maxiter, Z_out, G_out, f_out, status_out,
-                    evals_out, iters_out):
-    """:func:`minimize_start` from each row of ``Z0``; results row by row into the ``*_out``."""
+@njit(cache=True, nogil=True, inline="always")
+def _minimize_starts(kernel, Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims,
+                     steps, rewards, prior, ftol, gtol, maxiter, Z_out, G_out, f_out, status_out,
+                     evals_out, iters_out):
     for r in range(Z0.shape[0]):
-        f, status, n_eval, n_iter = minimize_start(
-            code, Z0[r], kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims, steps,
+        f, status, n_eval, n_iter = _minimize_start(
+            kernel, Z0[r], kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims, steps,
             rewards, prior, ftol, gtol, maxiter, Z_out[r], G_out[r],
         )
         f_out[r] = f
         status_out[r] = status
         evals_out[r] = n_eval
         iters_out[r] = n_iter
+
+
+# One compiled entry point per kernel: the generic code above is inlined into
+# each, so a first run compiles only the kernel it uses, and both are cached.
+@njit(cache=True, nogil=True)
+def _starts_myopic(Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims, steps,
+                   rewards, prior, ftol, gtol, maxiter, Z_out, G_out, f_out, status_out,
+                   evals_out, iters_out):
+    _minimize_starts(myopic_loglik_grad, Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout,
+                     base, dims, steps, rewards, prior, ftol, gtol, maxiter, Z_out, G_out, f_out,
+                     status_out, evals_out, iters_out)
+
+
+@njit(cache=True, nogil=True)
+def _starts_replay(Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims, steps,
+                   rewards, prior, ftol, gtol, maxiter, Z_out, G_out, f_out, status_out,
+                   evals_out, iters_out):
+    _minimize_starts(replay_loglik_grad, Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout,
+                     base, dims, steps, rewards, prior, ftol, gtol, maxiter, Z_out, G_out, f_out,
+                     status_out, evals_out, iters_out)
+
+
+@njit(cache=True, nogil=True)
+def _objective_myopic(z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
+                      prior, scratch, g_out):
+    return _objective(myopic_loglik_grad, z, kinds, t_lo, t_hi, theta, which, layout, base, dims,
+                      steps, rewards, prior, scratch, g_out)
+
+
+@njit(cache=True, nogil=True)
+def _objective_replay(z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
+                      prior, scratch, g_out):
+    return _objective(replay_loglik_grad, z, kinds, t_lo, t_hi, theta, which, layout, base, dims,
+                      steps, rewards, prior, scratch, g_out)
+
+
+def minimize_starts(code, Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims,
+                    steps, rewards, prior, ftol, gtol, maxiter, Z_out, G_out, f_out, status_out,
+                    evals_out, iters_out):
+    """Minimise from each row of ``Z0``; results row by row into the ``*_out`` arrays.
+
+    ``code`` picks the kernel (:data:`KERNEL_MYOPIC`, :data:`KERNEL_REPLAY`);
+    each row ends as ``_minimize_start`` says: its point and gradient in
+    ``Z_out``/``G_out``, the objective, the status (``CONVERGED_GTOL`` ...),
+    the evaluations and the iterations.
+    """
+    run = _starts_myopic if code == KERNEL_MYOPIC else _starts_replay
+    run(Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims, steps, rewards,
+        prior, ftol, gtol, maxiter, Z_out, G_out, f_out, status_out, evals_out, iters_out)
+
+
+def objective(code, z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
+              prior, scratch, g_out):
+    """The objective the optimiser minimises, at one point (see ``_objective``)."""
+    run = _objective_myopic if code == KERNEL_MYOPIC else _objective_replay
+    return run(z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards, prior,
+               scratch, g_out)

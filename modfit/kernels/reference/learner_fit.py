@@ -2,7 +2,7 @@
 
 Written as the algorithm reads, on numpy vectors and any objective
 ``fun(z) -> (f, gradient)``; the tests run it on the compiled kernels'
-objective and compare it with :func:`~modfit.kernels.learner_fit.minimize_start`
+objective and compare it with :func:`~modfit.kernels.learner_fit.minimize_starts`
 iterate for iterate, and on textbook functions (a quadratic, Rosenbrock's).
 """
 
