@@ -11,34 +11,21 @@ context) prints nanoseconds per step of
 
 and the ratios. Times are CPU time of this process (``time.process_time``), the
 best of several repeats, so other processes on a shared machine inflate them
-less than wall time would. Run: ``python benchmarks/learner_gradient.py``
-(``--quick`` for fewer repeats).
+less than wall time would. Run from the root of a checkout:
+``python -m benchmarks.learner_gradient`` (``--quick`` for fewer repeats).
 """
 
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 
+from benchmarks.timing import per_call
 from modfit.kernels import agent_grad, agent_myopic
 from modfit.kernels.reference.agent import reference_loglik
 from modfit.models.registry import get_model
 from modfit.simulation import simulate_log
-
-
-def cpu_per_call(fn, repeats: int, min_time: float) -> float:
-    """Best CPU seconds per call of ``fn`` over ``repeats`` runs of ``min_time`` each."""
-    fn()
-    best = np.inf
-    for _ in range(repeats):
-        n, t0 = 0, time.process_time()
-        while time.process_time() - t0 < min_time:
-            fn()
-            n += 1
-        best = min(best, (time.process_time() - t0) / n)
-    return best
 
 
 def case(task, model_name, task_settings=None, n_episodes=None):
@@ -121,14 +108,14 @@ def measure(task, name, settings, episodes, repeats, t_min) -> tuple[int, dict]:
     n_states = [int(s) for s in (data.replay.states.max(axis=0) + 1).clip(min=1)]
     n_actions = [int(a) for a in data.n_actions]
     t = {
-        "value": cpu_per_call(lambda: spec.loglik(theta, data), repeats, t_min),
-        "v+grad": cpu_per_call(lambda: spec.loglik_grad(theta, data, which), repeats, t_min),
-        "kernel": cpu_per_call(value_k, repeats, t_min),
-        "k+grad": cpu_per_call(grad_k, repeats, t_min),
-        "fd-grad": cpu_per_call(lambda: fd_gradient(spec, data, theta, which), repeats, t_min),
-        "reference": cpu_per_call(
+        "value": per_call(lambda: spec.loglik(theta, data), t_min, repeats=repeats),
+        "v+grad": per_call(lambda: spec.loglik_grad(theta, data, which), t_min, repeats=repeats),
+        "kernel": per_call(value_k, t_min, repeats=repeats),
+        "k+grad": per_call(grad_k, t_min, repeats=repeats),
+        "fd-grad": per_call(lambda: fd_gradient(spec, data, theta, which), t_min, repeats=repeats),
+        "reference": per_call(
             lambda: reference_loglik(cfg, n_states, n_actions, data.shared, data.replay),
-            1, t_min,
+            t_min, repeats=1,
         ),
     }
     return data.n_obs, {k: v / data.n_obs * 1e9 for k, v in t.items()}

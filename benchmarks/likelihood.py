@@ -12,7 +12,8 @@ Prints
    L-BFGS-B, and finite differences;
 3. the whole process ``python -m modfit fit data.csv --task bandit --columns ...
    --starts 5`` on that data set: the first run with an empty numba cache
-   (compiles) and later runs (cached kernels);
+   (compiles) and later runs (cached kernels), and the same with
+   ``--optimizer scipy`` in the same run;
 4. import times: ``modfit --help`` as a process, and importing the fit path.
 
 Run from the root of a checkout: ``python -m benchmarks.likelihood``
@@ -72,7 +73,7 @@ def write_bandit_csv(path: Path, n_subjects: int = 45, n_blocks: int = 20, block
 
 
 # -- 1. kernels ----------------------------------------------------------------------
-def learner_case(model_name, log):
+def learner_case(model_name, log, free=None):
     from modfit.kernels.reference.agent import reference_loglik
     from modfit.models.registry import get_model
 
@@ -80,7 +81,8 @@ def learner_case(model_name, log):
     data = m.prepare(log, log.subjects[0])
     spec = m.spec(log.meta)
     theta = spec.defaults
-    which = np.array([spec.index(n) for n in m.default_free_for(log.meta)], dtype=np.int64)
+    which = np.array([spec.index(n) for n in free or m.default_free_for(log.meta)],
+                     dtype=np.int64)
     cfg = m.config(dict(zip(spec.names, theta, strict=True)))
     mods = m.make_adapter().agent_modules(log.meta.modules, log.meta.shared_actions)[0]
     n_states = [x.n_states for x in mods]
@@ -122,6 +124,8 @@ def kernel_table(bandit_log, t_min: float) -> None:
         settings = {"feedback": "summed"} if model == "bimanual-credit" else None
         log = simulate_log("bimanual", model, n_subjects=1, seed=1, task_settings=settings)
         cases[f"{model} (300 trials)"] = learner_case(model, log)
+        if model == "bimanual-credit":
+            cases[f"{model} (300, alpha + tau)"] = learner_case(model, log, ("alpha", "tau"))
     if VR.exists():
         cases["walkway-expert (VR subject 31)"] = expert_case(VR / "subj31")
     else:
@@ -181,10 +185,10 @@ def child_cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def run_job(csv: Path, out: Path, env: dict) -> tuple[float, float]:
+def run_job(csv: Path, out: Path, env: dict, *extra: str) -> tuple[float, float]:
     """Wall and CPU seconds of one ``modfit fit`` process."""
     cmd = [sys.executable, "-m", "modfit", "fit", str(csv), "--task", "bandit", "--columns",
-           COLUMNS, "--starts", "5", "--out", str(out), "--force", "--no-progress"]
+           COLUMNS, "--starts", "5", "--out", str(out), "--force", "--no-progress", *extra]
     cpu0, t0 = child_cpu(), time.perf_counter()
     subprocess.run(cmd, cwd=ROOT, env=env, check=True, capture_output=True)
     return time.perf_counter() - t0, child_cpu() - cpu0
@@ -193,15 +197,21 @@ def run_job(csv: Path, out: Path, env: dict) -> tuple[float, float]:
 def process_table(csv: Path, tmp: Path, repeats: int) -> None:
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp / "numba-cache"))
     first, first_cpu = run_job(csv, tmp / "fits.csv", env)
-    warm = [run_job(csv, tmp / "fits.csv", env) for _ in range(repeats)]
+    warm, scipy_runs = [], []
+    for _ in range(repeats):  # interleaved, so that both see the same machine
+        warm.append(run_job(csv, tmp / "fits.csv", env))
+        scipy_runs.append(run_job(csv, tmp / "fits.csv", env, "--optimizer", "scipy"))
     walls, cpus = [w for w, _ in warm], [c for _, c in warm]
     median, cpu = statistics.median(walls), statistics.median(cpus)
+    scipy_median = statistics.median(w for w, _ in scipy_runs)
     print("\n3. whole process: python -m modfit fit data.csv --task bandit --columns ... "
           "--starts 5 (45 x 200)")
     print(f"   first run, empty numba cache: {first:6.2f} s wall, {first_cpu:6.2f} s CPU "
           f"(compiling: ~{first_cpu - cpu:.2f} s CPU)")
     print(f"   cached kernels, {repeats} runs:    median {median:6.2f} s wall, {cpu:6.2f} s CPU "
           f"(best wall {min(walls):.2f} s)")
+    print(f"   the same with --optimizer scipy: median {scipy_median:6.2f} s wall "
+          f"({scipy_median / median:.1f}x the compiled optimiser's)")
     print(f"   target 1.5 s, goal 0.9 s: {'met' if median <= 1.5 else 'NOT met'} by the wall "
           f"time, {'met' if cpu <= 1.5 else 'NOT met'} by the CPU time (the CPU time is what "
           "other work on the machine does not inflate)")

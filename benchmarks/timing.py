@@ -11,20 +11,26 @@ from collections.abc import Callable
 
 
 def per_call(fn: Callable[[], object], min_time: float,
-             clock: Callable[[], float] = time.process_time) -> float:
-    """Seconds per call of ``fn`` on ``clock``, after one warm-up (compiling) call.
+             clock: Callable[[], float] = time.process_time, repeats: int = 3) -> float:
+    """Seconds per call of ``fn`` on ``clock``: the best of ``repeats`` blocks.
 
-    ``fn`` runs until at least ``min_time`` has passed. The default clock is the
-    process's CPU time, which other work on the machine inflates least.
+    After one warm-up (compiling) call, each block calls ``fn`` until at
+    least ``min_time`` has passed. The default clock is the process's CPU
+    time, and the best block is reported: other work on the machine inflates
+    both least.
     """
     fn()
-    n, t0 = 0, clock()
-    while True:
-        fn()
-        n += 1
-        elapsed = clock() - t0
-        if elapsed >= min_time:
-            return elapsed / n
+    best = float("inf")
+    for _ in range(repeats):
+        n, t0 = 0, clock()
+        while True:
+            fn()
+            n += 1
+            elapsed = clock() - t0
+            if elapsed >= min_time:
+                break
+        best = min(best, elapsed / n)
+    return best
 
 
 def best_of(fn: Callable[[], object], repeats: int = 3) -> float:

@@ -102,6 +102,7 @@ def fit(
     chains: int = 4,
     draws: int = 1000,
     tune: int = 1000,
+    optimizer: str = "auto",
 ) -> FitResult:
     """Fit ``model`` to each subject of ``log``.
 
@@ -146,6 +147,11 @@ def fit(
         ``priors`` then apply to the group level. See ``docs/fitting.md``.
     chains, draws, tune : int
         NUTS chains, kept draws and adaptation draws per chain.
+    optimizer : {"auto", "scipy"}
+        ``"auto"`` (modfit's default): maximum-likelihood fits and EM's
+        E-steps of models with a compiled likelihood (the learners) run all
+        starts of a subject in one compiled call; ``"scipy"``: scipy's
+        L-BFGS-B throughout. See ``docs/fitting.md``.
 
     Returns
     -------
@@ -182,17 +188,18 @@ def fit(
                        hierarchical, chains, draws, tune, seed, progress)
     if workers > 1 and not hierarchical and len(datasets) > 1:
         result = _fit_in_processes(
-            m, log, datasets, free, fixed, priors, method, starts, seed, workers, progress
+            m, log, datasets, free, fixed, priors, method, starts, seed, workers, progress,
+            optimizer,
         )
     elif hierarchical:
         result = fit_hierarchical(
             spec, datasets, free=free, fixed=fixed, starts=starts, seed=seed,
-            map_fn=map_fn, progress=progress,
+            map_fn=map_fn, progress=progress, optimizer=optimizer,
         )
     else:
         result = fit_subjects(
             spec, datasets, free=free, fixed=fixed, priors=priors, method=method,
-            starts=starts, seed=seed, map_fn=map_fn, progress=progress,
+            starts=starts, seed=seed, map_fn=map_fn, progress=progress, optimizer=optimizer,
         )
     return _relabel(result, keys, failed, m, log)
 
@@ -267,12 +274,12 @@ def _relabel(result: FitResult, keys: dict, failed: dict, model, log) -> FitResu
     )
 
 
-def _fit_chunk(model, meta, datasets, seeds, free, fixed, priors, method, starts):
+def _fit_chunk(model, meta, datasets, seeds, free, fixed, priors, method, starts, optimizer):
     """Worker: fit some subjects' prepared data (``model``: a registered name or the model)."""
     m = get_model(model) if isinstance(model, str) else model
     return fit_subjects(
         m.spec(meta), datasets, free=free, fixed=fixed, priors=priors, method=method,
-        starts=starts, seed=list(seeds), progress=False,
+        starts=starts, seed=list(seeds), progress=False, optimizer=optimizer,
     )
 
 
@@ -301,7 +308,7 @@ def _model_for_workers(model: Model) -> str | Model:
 
 
 def _fit_in_processes(model, log, datasets, free, fixed, priors, method, starts, seed,
-                      workers, progress):
+                      workers, progress, optimizer):
     import numpy as np
     from tqdm.auto import tqdm
 
@@ -317,7 +324,7 @@ def _fit_in_processes(model, log, datasets, free, fixed, priors, method, starts,
         futures = [
             pool.submit(
                 _fit_chunk, sent, log.meta, {keys[i]: datasets[keys[i]] for i in c},
-                [seeds[i] for i in c], free, fixed, priors, method, starts,
+                [seeds[i] for i in c], free, fixed, priors, method, starts, optimizer,
             )
             for c in chunks
         ]

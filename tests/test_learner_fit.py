@@ -193,3 +193,15 @@ def test_map_fits_keep_scipy_and_the_iteration_limit_is_reported():
     with pytest.warns(UserWarning, match="did not converge"):
         short = fit_subject(spec, data, free=free, starts=1, maxiter=1)
     assert not short.converged and "iteration limit" in short.message
+
+
+def test_optimizer_scipy_turns_the_compiled_path_off_and_is_recorded():
+    spec, datasets, free = bandit_datasets(2)
+    scipy_fit = fit_subjects(spec, datasets, free=free, starts=2, progress=False,
+                             optimizer="scipy")
+    auto_fit = fit_subjects(spec, datasets, free=free, starts=2, progress=False)
+    assert all("compiled" not in f.message for f in scipy_fit.fits)
+    assert scipy_fit.settings_["optimizer"] == "scipy L-BFGS-B"
+    assert auto_fit.settings_["optimizer"].startswith("compiled L-BFGS")
+    with pytest.raises(Exception, match="optimizer must be one of"):
+        fit_subjects(spec, datasets, free=free, optimizer="newton", progress=False)

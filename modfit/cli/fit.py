@@ -34,6 +34,9 @@ def register(subparsers) -> None:
                    help="prior for MAP, e.g. alpha='beta(2,2)' (repeatable; implies --method map)")
     p.add_argument("--method", choices=("mle", "map"), default=None)
     p.add_argument("--starts", type=int, default=5, help="optimiser starts per subject (5)")
+    p.add_argument("--optimizer", choices=("auto", "scipy"), default="auto",
+                   help="auto: the compiled L-BFGS where the model has a compiled likelihood "
+                   "(MLE, EM), else scipy's L-BFGS-B; scipy: scipy's throughout")
     p.add_argument("--hierarchical", action="store_true",
                    help="empirical-Bayes EM with a Gaussian group prior")
     p.add_argument("--by-condition", action="store_true", default=None,
@@ -112,7 +115,7 @@ def run(args) -> int:
                     log, model, free=free, fixed=fixed, priors=priors or None, method=method,
                     starts=args.starts, hierarchical=args.hierarchical, seed=args.seed,
                     by_condition=args.by_condition, progress=not args.no_progress,
-                    workers=args.workers, **sampling,
+                    workers=args.workers, optimizer=args.optimizer, **sampling,
                 )
             except ModelSpecError as exc:
                 raise UserError(str(exc)) from exc

@@ -47,7 +47,8 @@ def compiled_plan(problem: Problem) -> int | None:
     covering the free set; MAP fits (natural-scale priors) use scipy.
     """
     compiled = problem.view.spec.compiled
-    if compiled is None or not (problem.prior is None or isinstance(problem.prior, GaussianPrior)):
+    prior_ok = problem.prior is None or isinstance(problem.prior, GaussianPrior)
+    if problem.optimizer != "auto" or compiled is None or not prior_ok:
         return None
     return compiled.kernel(problem.view.base, problem.view.index)
 

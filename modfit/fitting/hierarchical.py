@@ -28,6 +28,7 @@ from modfit.fitting.objective import GaussianPrior, Problem
 from modfit.fitting.optimize import (
     ConvergenceWarning,
     _warn,
+    check_optimizer,
     child_seeds,
     one_blas_thread,
     run_starts,
@@ -68,9 +69,10 @@ def _estep_one(
     starts: int,
     tol: float,
     maxiter: int,
+    optimizer: str = "auto",
 ) -> SubjectFit:
     subject, data, seed, z_prev = item
-    problem = Problem(view, data, transform, GaussianPrior(mu, cov))
+    problem = Problem(view, data, transform, GaussianPrior(mu, cov), optimizer)
     try:
         if z_prev is not None and np.all(np.isfinite(z_prev)):
             Z0 = np.atleast_2d(z_prev)
@@ -101,6 +103,7 @@ def fit_hierarchical(
     maxiter: int = 1000,
     map_fn: Callable = map,
     progress: bool = True,
+    optimizer: str = "auto",
 ) -> FitResult:
     """Fit a group of subjects with a Gaussian group prior on the transformed scale.
 
@@ -134,6 +137,9 @@ def fit_hierarchical(
         ``map_fn(function, iterable)`` for each E-step (e.g. an executor's map).
     progress : bool
         Show a tqdm bar over EM iterations.
+    optimizer : {"auto", "scipy"}
+        As in :func:`~modfit.fitting.optimize.fit_subject` (E-steps are MAP
+        fits under a Gaussian on ``z``, which the compiled optimiser runs).
 
     Returns
     -------
@@ -144,6 +150,7 @@ def fit_hierarchical(
     """
     if cov not in ("diagonal", "full"):
         raise ModelSpecError(f"cov must be 'diagonal' or 'full', got {cov!r}")
+    check_optimizer(optimizer)
     view = spec.select(free, fixed)
     transform = Transform.for_params(view.parameters)
     k = view.k
@@ -170,7 +177,8 @@ def fit_hierarchical(
         for it in range(max_iter):
             n_iter = it + 1
             fn = functools.partial(_estep_one, view=view, transform=transform, mu=mu,
-                                   cov=Sigma, starts=starts, tol=opt_tol, maxiter=maxiter)
+                                   cov=Sigma, starts=starts, tol=opt_tol, maxiter=maxiter,
+                                   optimizer=optimizer)
             items = list(zip(subjects, data, seeds, z_prev, strict=True))
             fits = list(map_fn(fn, items))
             ok = [f for f in fits if f.error is None]
@@ -226,6 +234,7 @@ def fit_hierarchical(
     settings = settings_dict(
         spec, view, [None] * k, "hierarchical", seed, starts, opt_tol, maxiter,
         cov=cov, em_tol=tol, max_iter=max_iter, init_sd=init_sd, min_var=min_var,
+        optimizer=optimizer,
         lme_history=lme_history,
     )
     settings["priors"] = {n: "group N(mu_z, sd_z) on the transformed scale" for n in view.free}

@@ -137,6 +137,10 @@ class Problem:
     transform : Transform
     prior : NaturalPrior, GaussianPrior or None
         The prior term on ``z`` (``None`` for MLE).
+    optimizer : {"auto", "scipy"}
+        ``"auto"``: the compiled L-BFGS where the model has a compiled
+        likelihood (:mod:`modfit.fitting.compiled_starts`), else scipy's
+        L-BFGS-B; ``"scipy"``: scipy's always.
     n_fev : int
         Likelihood values computed so far (every parameter vector counts
         once: alone, with its gradient or as a finite-difference point).
@@ -150,6 +154,7 @@ class Problem:
     data: Any
     transform: Transform
     prior: LogPrior | None = None
+    optimizer: str = "auto"
     n_fev: int = field(default=0, init=False)
     n_gev: int = field(default=0, init=False)
     n_bad_grad: int = field(default=0, init=False)

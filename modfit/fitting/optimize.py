@@ -40,7 +40,8 @@ from modfit.fitting.transforms import Transform
 from modfit.models.priors import Prior
 from modfit.models.spec import FreeParams, ModelSpec
 
-__all__ = ["ConvergenceWarning", "fit_subject", "fit_subjects", "run_starts", "Problem"]
+__all__ = ["ConvergenceWarning", "OPTIMIZERS", "fit_subject", "fit_subjects", "run_starts",
+           "Problem"]
 
 #: A line search that stopped where max |gradient| <= this * max(1, |objective|)
 #: counts as converged.
@@ -145,6 +146,24 @@ def run_starts(
     return max(finite, key=lambda r: r.logpost), runs
 
 
+OPTIMIZERS = ("auto", "scipy")
+
+
+def check_optimizer(optimizer: str) -> str:
+    """``optimizer`` if it is one of :data:`OPTIMIZERS`, else a ModelSpecError."""
+    if optimizer not in OPTIMIZERS:
+        raise ModelSpecError(f"optimizer must be one of {OPTIMIZERS}, got {optimizer!r}")
+    return optimizer
+
+
+def optimizer_text(spec: ModelSpec, optimizer: str) -> str:
+    """What the settings record about the optimiser."""
+    if optimizer == "auto" and spec.compiled is not None:
+        return ("compiled L-BFGS (modfit.kernels.learner_fit) for MLE and EM; scipy L-BFGS-B "
+                "for MAP and for starts the compiled one cannot finish")
+    return "scipy L-BFGS-B"
+
+
 def _check_method(method: str) -> str:
     m = str(method).lower()
     if m not in ("mle", "map"):
@@ -171,10 +190,11 @@ def _fit_core(
     tol: float,
     maxiter: int,
     condition: Callable[[Any], str | None] | None = None,
+    optimizer: str = "auto",
 ) -> SubjectFit:
     subject, data, seed = item
     prior = NaturalPrior(transform, plist) if method == "map" else None  # type: ignore[arg-type]
-    problem = Problem(view, data, transform, prior)
+    problem = Problem(view, data, transform, prior, optimizer)
     cond = None
     if condition is not None:
         try:
@@ -217,6 +237,7 @@ def fit_subject(
     tol: float = 1e-10,
     maxiter: int = 1000,
     subject: str = "subject",
+    optimizer: str = "auto",
 ) -> SubjectFit:
     """Fit one subject by maximum likelihood or MAP.
 
@@ -246,6 +267,11 @@ def fit_subject(
         Iterations per start.
     subject : str
         Label stored in the result.
+    optimizer : {"auto", "scipy"}
+        ``"auto"``: all starts in one compiled call (a projected L-BFGS,
+        :mod:`modfit.fitting.compiled_starts`) when the model declares a
+        compiled likelihood and the fit is MLE; otherwise, and with
+        ``"scipy"``, scipy's L-BFGS-B.
 
     Returns
     -------
@@ -258,9 +284,11 @@ def fit_subject(
         When the best start's optimiser did not report success.
     """
     method, view, transform, plist = _prepare(spec, free, fixed, priors, method)
+    check_optimizer(optimizer)
     with one_blas_thread():
         fit = _fit_core((subject, data, seed), view=view, transform=transform, plist=plist,
-                        method=method, starts=starts, tol=tol, maxiter=maxiter)
+                        method=method, starts=starts, tol=tol, maxiter=maxiter,
+                        optimizer=optimizer)
     _warn([fit])
     return fit
 
@@ -276,7 +304,9 @@ def _progress(it, total: int, progress: bool, desc: str):
 def settings_dict(
     spec: ModelSpec, view: FreeParams, plist, method: str, seed, starts, tol, maxiter, **extra
 ) -> dict:
-    """The settings recorded in a FitResult."""
+    """The settings recorded in a FitResult (``optimizer=`` names the optimiser choice)."""
+    if "optimizer" in extra:
+        extra["optimizer"] = optimizer_text(spec, extra["optimizer"])
     return {
         "model": spec.name,
         "method": method,
@@ -319,6 +349,7 @@ def fit_subjects(
     map_fn: Callable = map,
     progress: bool = True,
     condition: Callable[[Any], str | None] | None = None,
+    optimizer: str = "auto",
 ) -> FitResult:
     """Fit every subject separately (MLE or MAP).
 
@@ -327,7 +358,7 @@ def fit_subjects(
     spec : ModelSpec
     datasets : Mapping
         Subject id -> that subject's data.
-    free, fixed, priors, method, starts, tol, maxiter
+    free, fixed, priors, method, starts, tol, maxiter, optimizer
         As in :func:`fit_subject`.
     seed : int, optional
         Subject ``i`` (in the mapping's order) uses
@@ -352,15 +383,17 @@ def fit_subjects(
         Once, naming the subjects whose optimiser did not converge.
     """
     method, view, transform, plist = _prepare(spec, free, fixed, priors, method)
+    check_optimizer(optimizer)
     subjects = [str(s) for s in datasets]
     seeds = child_seeds(seed, len(subjects))
     items = [(s, d, sd) for s, d, sd in zip(subjects, datasets.values(), seeds, strict=True)]
     fn = functools.partial(_fit_core, view=view, transform=transform, plist=plist,
                            method=method, starts=starts, tol=tol, maxiter=maxiter,
-                           condition=condition)
+                           condition=condition, optimizer=optimizer)
     with one_blas_thread():
         fits = list(_progress(map_fn(fn, items), len(items), progress, f"fit {spec.name}"))
     _warn(fits)
-    settings = settings_dict(spec, view, plist, method, seed, starts, tol, maxiter)
+    settings = settings_dict(spec, view, plist, method, seed, starts, tol, maxiter,
+                             optimizer=optimizer)
     return FitResult(fits, model=spec.name, method=method, names=spec.names,
                      free=view.free, settings=settings)
