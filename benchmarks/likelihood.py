@@ -256,7 +256,8 @@ def import_table(repeats: int) -> None:
                    "modfit.fit"):
         w, c = import_seconds(module, repeats)
         print(f"   {module:32s} {w:7.3f} {c:7.3f}")
-    print("   (modfit.fit loads scipy.optimize, pandas, and with the model registry numba)")
+    print("   (modfit.fit loads pandas; numba comes with the model registry, scipy.optimize only "
+          "for fits the compiled optimiser does not run)")
 
 
 def machine_seconds() -> float:
