@@ -60,10 +60,14 @@ def test_reference_reports_an_impossible_start_and_the_iteration_limit():
 
 
 # -- one learner subject as the compiled objective sees it -------------------------------
+TASKS = {"bandit": "bandit", "modular": "gridworld"}
+
+
 def subject_problem(model_name: str, seed: int, settings=None, gaussian=False):
     m = get_model(model_name)
-    task = "bandit" if model_name == "bandit" else "bimanual"
-    log = simulate_log(task, model_name, n_subjects=1, seed=seed, task_settings=settings)
+    task = TASKS.get(model_name, "bimanual")
+    log = simulate_log(task, model_name, n_subjects=1, seed=seed, task_settings=settings,
+                       n_episodes=15 if task == "gridworld" else None)
     spec = m.spec(log.meta)
     datasets, _, _ = prepare_datasets(m, log)
     view = spec.select(m.default_free_for(log.meta))
@@ -94,7 +98,12 @@ def compiled_objective(problem: Problem, code: int):
 
 
 CASES = [("bandit", None, False), ("bimanual-credit", {"feedback": "summed"}, False),
-         ("bimanual-decomposed", None, True)]
+         ("bimanual-decomposed", None, True), ("modular", None, False)]
+
+
+def test_the_kernel_follows_the_discount():
+    assert subject_problem("bandit", 1)[1] == lf.KERNEL_MYOPIC
+    assert subject_problem("modular", 1)[1] == lf.KERNEL_REPLAY
 
 
 @pytest.mark.parametrize(("model", "settings", "gaussian"), CASES)
