@@ -37,6 +37,8 @@ from modfit.models.parameters import Parameter
 from modfit.models.spec import CompiledLikelihood, ModelSpec
 from modfit.trajectory import Trajectory
 
+_INT64, _FLOAT64 = np.dtype(np.int64), np.dtype(np.float64)
+
 HP_INDEX = {
     "alpha": HP_ALPHA,
     "beta": HP_BETA,
@@ -301,6 +303,8 @@ class AgentModel:
         exact = self.credit != "kalman"
         myopic_rule = self.credit in ("fixed", "noise", "oracle")
 
+        myopic_value, myopic_grad = agent_myopic.myopic_loglik, agent_myopic.myopic_loglik_grad
+        replay_grad = agent_grad.replay_loglik_grad
         theta_cols = np.flatnonzero(hp_cols >= 0)
         hp_targets = hp_cols[theta_cols]
 
@@ -313,9 +317,7 @@ class AgentModel:
 
         def loglik(theta: np.ndarray, data: AgentData) -> float:
             if myopic_rule and theta[gamma_col] == 0.0:
-                return agent_myopic.myopic_loglik(
-                    theta, layout, base, data.dims, data.steps, data.rewards
-                )
+                return myopic_value(theta, layout, base, data.dims, data.steps, data.rewards)
             if exact:
                 return agent_grad.replay_loglik_rows(
                     np.asarray(theta, dtype=np.float64)[None, :], layout, base, data.dims,
@@ -352,17 +354,19 @@ class AgentModel:
         def loglik_grad(
             theta: np.ndarray, data: AgentData, which: np.ndarray
         ) -> tuple[float, np.ndarray]:
-            which = np.asarray(which, dtype=np.int64)
+            # the conversions only where needed: each costs ~0.15 us of a ~1.5 us call
+            if type(which) is not np.ndarray or which.dtype is not _INT64:
+                which = np.asarray(which, dtype=np.int64)
+            if type(theta) is not np.ndarray or theta.dtype is not _FLOAT64:
+                theta = np.asarray(theta, dtype=np.float64)
             grad = np.empty(which.shape[0])
             kernel = (
-                agent_myopic.myopic_loglik_grad
-                if myopic_rule and theta[gamma_col] == 0.0
-                else agent_grad.replay_loglik_grad
+                myopic_grad
+                if myopic_rule and theta.item(gamma_col) == 0.0
+                else replay_grad
             )
-            ll = kernel(
-                np.asarray(theta, dtype=np.float64), which, layout, base, data.dims,
-                data.steps, data.rewards, no_logp, grad,
-            )
+            ll = kernel(theta, which, layout, base, data.dims, data.steps, data.rewards, no_logp,
+                        grad)
             return ll, grad
 
         def compiled_kernel(theta: np.ndarray, which: np.ndarray) -> int | None:
