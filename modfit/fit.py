@@ -148,9 +148,9 @@ def fit(
     chains, draws, tune : int
         NUTS chains, kept draws and adaptation draws per chain.
     optimizer : {"auto", "scipy"}
-        ``"auto"`` (modfit's default): maximum-likelihood fits and EM's
-        E-steps of models with a compiled likelihood (the learners) run all
-        starts of a subject in one compiled call; ``"scipy"``: scipy's
+        ``"auto"`` (modfit's default): MLE and MAP fits and EM's E-steps of
+        models with a compiled likelihood (the learners) run all starts of a
+        subject in one compiled call; ``"scipy"``: scipy's
         L-BFGS-B throughout. See ``docs/fitting.md``.
 
     Returns

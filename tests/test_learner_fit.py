@@ -10,9 +10,9 @@ import pytest
 
 from modfit.fit import prepare_datasets
 from modfit.fitting.compiled_starts import prior_rows
-from modfit.fitting.objective import GaussianPrior, Problem
+from modfit.fitting.objective import GaussianPrior, NaturalPrior, Problem
 from modfit.fitting.optimize import fit_subject, fit_subjects
-from modfit.fitting.starts import Z_LIMIT, start_points
+from modfit.fitting.starts import Z_LIMIT, resolve_priors, start_points
 from modfit.fitting.transforms import Transform
 from modfit.kernels import learner_fit as lf
 from modfit.kernels.reference import learner_fit as ref
@@ -63,7 +63,7 @@ def test_reference_reports_an_impossible_start_and_the_iteration_limit():
 TASKS = {"bandit": "bandit", "modular": "gridworld"}
 
 
-def subject_problem(model_name: str, seed: int, settings=None, gaussian=False):
+def subject_problem(model_name: str, seed: int, settings=None, prior=None):
     m = get_model(model_name)
     task = TASKS.get(model_name, "bimanual")
     log = simulate_log(task, model_name, n_subjects=1, seed=seed, task_settings=settings,
@@ -72,10 +72,11 @@ def subject_problem(model_name: str, seed: int, settings=None, gaussian=False):
     datasets, _, _ = prepare_datasets(m, log)
     view = spec.select(m.default_free_for(log.meta))
     transform = Transform.for_params(view.parameters)
-    prior = None
-    if gaussian:
+    if prior == "gaussian":
         A = np.random.default_rng(seed).normal(0.0, 0.5, (view.k, view.k))
         prior = GaussianPrior(np.linspace(-1.0, 0.5, view.k), A @ A.T + np.eye(view.k))
+    elif prior == "map":
+        prior = NaturalPrior(transform, resolve_priors(view, None, "map"))
     problem = Problem(view, next(iter(datasets.values())), transform, prior)
     code = spec.compiled.kernel(view.base, view.index)
     return problem, code
@@ -97,8 +98,9 @@ def compiled_objective(problem: Problem, code: int):
     return fun, kinds
 
 
-CASES = [("bandit", None, False), ("bimanual-credit", {"feedback": "summed"}, False),
-         ("bimanual-decomposed", None, True), ("modular", None, False)]
+CASES = [("bandit", None, None), ("bimanual-credit", {"feedback": "summed"}, None),
+         ("bimanual-decomposed", None, "gaussian"), ("modular", None, None),
+         ("bandit", None, "map"), ("bimanual-credit", {"feedback": "summed"}, "map")]
 
 
 def test_the_kernel_follows_the_discount():
@@ -106,9 +108,9 @@ def test_the_kernel_follows_the_discount():
     assert subject_problem("modular", 1)[1] == lf.KERNEL_REPLAY
 
 
-@pytest.mark.parametrize(("model", "settings", "gaussian"), CASES)
-def test_compiled_objective_is_the_fitters_objective(model, settings, gaussian):
-    problem, code = subject_problem(model, 3, settings, gaussian)
+@pytest.mark.parametrize(("model", "settings", "prior"), CASES)
+def test_compiled_objective_is_the_fitters_objective(model, settings, prior):
+    problem, code = subject_problem(model, 3, settings, prior)
     fun, _ = compiled_objective(problem, code)
     rng = np.random.default_rng(0)
     for z in rng.uniform(-2.0, 2.0, (5, problem.view.k)):
@@ -118,9 +120,9 @@ def test_compiled_objective_is_the_fitters_objective(model, settings, gaussian):
         np.testing.assert_allclose(g, expected_g, rtol=1e-10, atol=1e-12)
 
 
-@pytest.mark.parametrize(("model", "settings", "gaussian"), CASES)
-def test_compiled_optimiser_matches_the_reference_iterate_for_iterate(model, settings, gaussian):
-    problem, code = subject_problem(model, 4, settings, gaussian)
+@pytest.mark.parametrize(("model", "settings", "prior"), CASES)
+def test_compiled_optimiser_matches_the_reference_iterate_for_iterate(model, settings, prior):
+    problem, code = subject_problem(model, 4, settings, prior)
     fun, kinds = compiled_objective(problem, code)
     z_hi = np.where(kinds == lf.NONE, np.inf, Z_LIMIT)
     Z0 = start_points(problem.view, problem.transform, 4, np.random.default_rng(1))
@@ -195,10 +197,21 @@ def test_hierarchical_fits_run_their_e_steps_compiled():
     np.testing.assert_allclose(compiled.group_["mu_z"], scipy_exact.group_["mu_z"], atol=1e-3)
 
 
-def test_map_fits_keep_scipy_and_the_iteration_limit_is_reported():
+def test_compiled_map_fits_reach_scipys_posterior_mode():
+    spec, datasets, free = bandit_datasets()
+    priors = {"alpha": "beta(2, 2)", "tau": "gamma(2, 0.5)"}
+    kwargs = dict(free=free, starts=3, progress=False, method="map", priors=priors)
+    compiled = fit_subjects(spec, datasets, **kwargs)
+    scipy_map = fit_subjects(spec, datasets, optimizer="scipy", **kwargs)
+    for s in datasets:
+        assert "compiled L-BFGS" in compiled[s].message
+        assert compiled[s].logpost >= scipy_map[s].logpost - 1e-6, s
+        assert compiled[s].lme == pytest.approx(scipy_map[s].lme, abs=1e-3)
+
+
+def test_the_iteration_limit_is_reported():
     spec, datasets, free = bandit_datasets(1)
     data = next(iter(datasets.values()))
-    assert "compiled" not in fit_subject(spec, data, free=free, method="map").message
     with pytest.warns(UserWarning, match="did not converge"):
         short = fit_subject(spec, data, free=free, starts=1, maxiter=1)
     assert not short.converged and "iteration limit" in short.message
@@ -214,3 +227,24 @@ def test_optimizer_scipy_turns_the_compiled_path_off_and_is_recorded():
     assert auto_fit.settings_["optimizer"].startswith("compiled L-BFGS")
     with pytest.raises(Exception, match="optimizer must be one of"):
         fit_subjects(spec, datasets, free=free, optimizer="newton", progress=False)
+
+
+PRIORS = ["normal(0.3, 2)", "beta(2.5, 1.5)", "beta(1, 3)", "gamma(2, 0.5)", "lognormal(0, 1.5)",
+          "uniform(-1, 4)", "halfnormal(2)", "truncnormal(1, 2, 0, 5)"]
+
+
+@pytest.mark.parametrize("text", PRIORS)
+def test_every_prior_family_has_its_compiled_form(text):
+    from modfit.models.priors import as_prior
+
+    prior = as_prior(text)
+    A, B, C, D, E, c, lo, hi = prior.compiled_row()
+    assert (lo, hi) == prior.support
+    top = min(hi, 10.0)
+    for x in np.linspace(max(lo, -10.0), top, 23)[1:-1]:
+        lx = math.log(x) if (C or E) else 0.0
+        value = c + A * x + B * x * x + C * lx + E * lx * lx + (D * math.log1p(-x) if D else 0.0)
+        slope = A + 2 * B * x + ((C + 2 * E * lx) / x if (C or E) else 0.0) - (
+            D / (1 - x) if D else 0.0)
+        assert value == pytest.approx(float(prior.logpdf(x)), rel=1e-10, abs=1e-12)
+        assert slope == pytest.approx(float(prior.grad_logpdf(x)), rel=1e-10, abs=1e-12)

@@ -36,7 +36,7 @@ def register(subparsers) -> None:
     p.add_argument("--starts", type=int, default=5, help="optimiser starts per subject (5)")
     p.add_argument("--optimizer", choices=("auto", "scipy"), default="auto",
                    help="auto: the compiled L-BFGS where the model has a compiled likelihood "
-                   "(MLE, EM), else scipy's L-BFGS-B; scipy: scipy's throughout")
+                   "(MLE, MAP, EM), else scipy's L-BFGS-B; scipy: scipy's throughout")
     p.add_argument("--hierarchical", action="store_true",
                    help="empirical-Bayes EM with a Gaussian group prior")
     p.add_argument("--by-condition", action="store_true", default=None,

@@ -1,6 +1,6 @@
 """A subject's optimiser starts in one compiled call, when the model allows it.
 
-Maximum-likelihood fits (and EM's E-steps) of a model that declares a
+Maximum-likelihood and MAP fits (and EM's E-steps) of a model that declares a
 :class:`~modfit.models.spec.CompiledLikelihood` run every start through the
 compiled projected L-BFGS of :mod:`modfit.kernels.learner_fit`, on the box
 of :func:`~modfit.fitting.starts.z_bounds` and with the stopping rules of
@@ -18,7 +18,7 @@ from collections.abc import Callable
 import numpy as np
 
 from modfit.fitting.finish import StartRun
-from modfit.fitting.objective import GaussianPrior, Problem
+from modfit.fitting.objective import GaussianPrior, NaturalPrior, Problem
 from modfit.fitting.starts import Z_LIMIT
 
 __all__ = ["compiled_plan", "run_compiled_starts"]
@@ -42,29 +42,42 @@ def _messages(lf) -> dict[int, str]:
 def compiled_plan(problem: Problem) -> int | None:
     """The kernel code for ``problem``, or ``None`` when it must use scipy.
 
-    Maximum-likelihood problems and EM's E-step (a Gaussian prior on ``z``)
+    Maximum-likelihood problems, MAP problems whose priors all have a
+    compiled form (:meth:`~modfit.models.priors.Prior.compiled_row`; every
+    family modfit declares does) and EM's E-step (a Gaussian prior on ``z``),
     of models with a :class:`~modfit.models.spec.CompiledLikelihood`
-    covering the free set; MAP fits (natural-scale priors) use scipy.
+    covering the free set.
     """
     compiled = problem.view.spec.compiled
-    prior_ok = problem.prior is None or isinstance(problem.prior, GaussianPrior)
-    if problem.optimizer != "auto" or compiled is None or not prior_ok:
+    if problem.optimizer != "auto" or compiled is None or prior_rows(problem) is None:
         return None
     return compiled.kernel(problem.view.base, problem.view.index)
 
 
-def prior_rows(problem: Problem) -> np.ndarray:
-    """The prior as :func:`modfit.kernels.learner_fit.objective` reads it."""
+def prior_rows(problem: Problem) -> np.ndarray | None:
+    """The prior as :func:`modfit.kernels.learner_fit.objective` reads it (``None``: no form)."""
+    from modfit.kernels.learner_fit import PRIOR_GAUSSIAN, PRIOR_NATURAL
+
     k = problem.view.k
     prior = problem.prior
     if prior is None:
-        return np.empty((0, k))
-    assert isinstance(prior, GaussianPrior)
-    rows = np.zeros((k + 2, k))
-    rows[0] = prior.mu
-    rows[1:k + 1] = prior.precision
-    rows[k + 1, 0] = prior.log_const
-    return rows
+        return np.empty((0, 1))
+    if isinstance(prior, GaussianPrior):
+        rows = np.zeros((k + 3, k))
+        rows[0, 0] = PRIOR_GAUSSIAN
+        rows[1] = prior.mu
+        rows[2:k + 2] = prior.precision
+        rows[k + 2, 0] = prior.log_const
+        return rows
+    if isinstance(prior, NaturalPrior):
+        terms = [p.compiled_row() for p in prior.priors]
+        if any(t is None for t in terms):
+            return None
+        rows = np.zeros((k + 1, 8))
+        rows[0, 0] = PRIOR_NATURAL
+        rows[1:] = np.array(terms)
+        return rows
+    return None
 
 
 def run_compiled_starts(
@@ -85,6 +98,8 @@ def run_compiled_starts(
     kinds = np.ascontiguousarray(transform.kind, dtype=np.int64)
     z_hi = np.where(kinds == lf.NONE, np.inf, Z_LIMIT)
     messages = _messages(lf)
+    prior = prior_rows(problem)
+    assert prior is not None
     compiled = view.spec.compiled
     assert compiled is not None
     layout, base, dims, steps, rewards = compiled.arrays(problem.data)
@@ -95,7 +110,7 @@ def run_compiled_starts(
     lf.minimize_starts(
         code, np.where(finite_rows[:, None], Z0, 0.0), kinds, transform.lower, transform.upper,
         -z_hi, z_hi, view.base.copy(), np.ascontiguousarray(view.index, dtype=np.int64),
-        layout, base, dims, steps, rewards, prior_rows(problem), tol, GTOL, maxiter, Z, G, f,
+        layout, base, dims, steps, rewards, prior, tol, GTOL, maxiter, Z, G, f,
         status, evals, iters,
     )
     runs = []

@@ -159,8 +159,8 @@ def check_optimizer(optimizer: str) -> str:
 def optimizer_text(spec: ModelSpec, optimizer: str) -> str:
     """What the settings record about the optimiser."""
     if optimizer == "auto" and spec.compiled is not None:
-        return ("compiled L-BFGS (modfit.kernels.learner_fit) for MLE and EM; scipy L-BFGS-B "
-                "for MAP and for starts the compiled one cannot finish")
+        return ("compiled L-BFGS (modfit.kernels.learner_fit); scipy L-BFGS-B for priors "
+                "without a compiled form and for starts the compiled one cannot finish")
     return "scipy L-BFGS-B"
 
 
@@ -270,8 +270,8 @@ def fit_subject(
     optimizer : {"auto", "scipy"}
         ``"auto"``: all starts in one compiled call (a projected L-BFGS,
         :mod:`modfit.fitting.compiled_starts`) when the model declares a
-        compiled likelihood and the fit is MLE; otherwise, and with
-        ``"scipy"``, scipy's L-BFGS-B.
+        compiled likelihood (MLE, and MAP with modfit's prior families);
+        otherwise, and with ``"scipy"``, scipy's L-BFGS-B.
 
     Returns
     -------

@@ -28,8 +28,9 @@ the box ``z_lo <= z <= z_hi``:
 
 The objective is ``-loglik(x(z))`` of one of the learner kernels (``code``:
 :data:`KERNEL_MYOPIC` or :data:`KERNEL_REPLAY`, which share one signature)
-with the chain rule ``dx/dz`` applied once per evaluation, minus, in EM's
-E-step, the log density of the group's Gaussian on ``z``. The plain-Python
+with the chain rule ``dx/dz`` applied once per evaluation, minus the log
+prior: the group's Gaussian on ``z`` in EM's E-step, natural-scale priors
+with the transform's log-Jacobian in MAP fits. The plain-Python
 reference is :mod:`modfit.kernels.reference.learner_fit`; the tests compare
 the two iterate for iterate.
 """
@@ -48,6 +49,8 @@ from modfit.kernels.agent_myopic import myopic_loglik_grad
 KERNEL_MYOPIC, KERNEL_REPLAY = 0, 1
 #: Transform kinds (:mod:`modfit.fitting.transforms`): two bounds, lower, upper, none.
 BOTH, LOWER, UPPER, NONE = 0, 1, 2, 3
+#: The prior term's kind (``prior[0, 0]``).
+PRIOR_GAUSSIAN, PRIOR_NATURAL = 1.0, 2.0
 
 #: Pairs ``(s, y)`` kept (L-BFGS-B's ``maxcor`` default).
 MEMORY = 10
@@ -88,17 +91,75 @@ def to_natural(z, kinds, t_lo, t_hi, x, dx_dz):
 
 
 @njit(cache=True, nogil=True, inline="always")
+def _gaussian_prior(prior, z, g_out):
+    """``-log N(z; mu, P^-1)`` (rows: header, mean, precision, constant); adds its gradient."""
+    k = z.shape[0]
+    quad = 0.0
+    for i in range(k):
+        row = 0.0
+        for j in range(k):
+            row += prior[2 + i, j] * (z[j] - prior[1, j])
+        g_out[i] += row
+        quad += (z[i] - prior[1, i]) * row
+    return 0.5 * quad - prior[k + 2, 0]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _natural_prior(prior, z, kinds, t_lo, t_hi, x, dx_dz, g_out):
+    """``-(sum_i log p_i(x_i) + log|dx_i/dz_i|)`` of natural-scale priors; adds its gradient.
+
+    Row ``1 + i`` holds prior ``i`` as ``log p(x) = c + A x + B x^2 + C log x
+    + D log(1 - x) + E (log x)^2`` on ``[lo, hi]`` (columns ``A B C D E c lo
+    hi``), which every family of :mod:`modfit.models.priors` is; outside
+    ``[lo, hi]`` the density is 0 and the point impossible.
+    """
+    f = 0.0
+    for i in range(z.shape[0]):
+        A, B, C, D, E = prior[1 + i, 0], prior[1 + i, 1], prior[1 + i, 2], prior[1 + i, 3], \
+            prior[1 + i, 4]
+        xi = x[i]
+        if not (prior[1 + i, 6] <= xi <= prior[1 + i, 7]):
+            return math.inf
+        lp = prior[1 + i, 5] + A * xi + B * xi * xi
+        dlp = A + 2.0 * B * xi
+        if C != 0.0 or E != 0.0:
+            lx = math.log(xi)
+            lp += C * lx + E * lx * lx
+            dlp += (C + 2.0 * E * lx) / xi
+        if D != 0.0:
+            lp += D * math.log1p(-xi)
+            dlp -= D / (1.0 - xi)
+        zi = z[i]
+        if kinds[i] == BOTH:  # log(hi - lo) - softplus(z) - softplus(-z)
+            sp = max(zi, 0.0) + math.log1p(math.exp(-abs(zi)))
+            lp += math.log(t_hi[i] - t_lo[i]) - 2.0 * sp + zi
+            e = math.exp(-abs(zi))
+            s = 1.0 / (1.0 + e) if zi >= 0 else e / (1.0 + e)
+            dlj = 1.0 - 2.0 * s
+        elif kinds[i] == NONE:
+            dlj = 0.0
+        else:
+            lp += zi
+            dlj = 1.0
+        f -= lp
+        g_out[i] -= dlp * dx_dz[i] + dlj
+    return f
+
+
+@njit(cache=True, nogil=True, inline="always")
 def _objective(kernel, z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
                prior, scratch, g_out):
     """``-loglik(x(z)) - logprior(z)`` and its gradient in ``z`` (into ``g_out``).
 
     Returns ``inf`` where the model is impossible. ``theta`` holds the held
     parameters; its free entries (``which``) are overwritten. ``prior`` is
-    ``(k + 2, k)``: empty rows (shape ``(0, k)``) for none, else a Gaussian on
-    ``z`` (the group prior of EM's E-step): row 0 its mean, rows ``1..k``
-    its precision matrix, and ``prior[k + 1, 0]`` its log normalising
-    constant. ``scratch`` is ``(3, k)``: ``x``, ``dx/dz`` and the kernel's
-    gradient.
+    empty (shape ``(0, 1)``) for none; otherwise ``prior[0, 0]`` says which
+    (:data:`PRIOR_GAUSSIAN`: a Gaussian on ``z``, the group prior of EM's
+    E-step, with its mean in row 1, its precision in rows ``2..k+1`` and its
+    log normalising constant at ``[k + 2, 0]``; :data:`PRIOR_NATURAL`:
+    natural-scale priors plus the transform's log-Jacobian, MAP, one row per
+    parameter as :func:`_natural_prior` reads them). ``scratch`` is ``(3,
+    k)``: ``x``, ``dx/dz`` and the kernel's gradient.
     """
     x, dx_dz, g_x = scratch[0], scratch[1], scratch[2]
     to_natural(z, kinds, t_lo, t_hi, x, dx_dz)
@@ -112,16 +173,11 @@ def _objective(kernel, z, kinds, t_lo, t_hi, theta, which, layout, base, dims, s
         return math.inf
     f = -ll
     if prior.shape[0] > 0:
-        # -log N(z; mu, P^-1) = -const + (z - mu)' P (z - mu) / 2, gradient P (z - mu)
-        quad = 0.0
-        for i in range(k):
-            row = 0.0
-            for j in range(k):
-                row += prior[1 + i, j] * (z[j] - prior[0, j])
-            g_out[i] += row
-            quad += (z[i] - prior[0, i]) * row
-        f += 0.5 * quad - prior[k + 1, 0]
-    return f
+        if prior[0, 0] == PRIOR_GAUSSIAN:
+            f += _gaussian_prior(prior, z, g_out)
+        else:
+            f += _natural_prior(prior, z, kinds, t_lo, t_hi, x, dx_dz, g_out)
+    return f if math.isfinite(f) else math.inf
 
 
 @njit(cache=True, nogil=True, inline="always")

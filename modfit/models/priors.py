@@ -105,6 +105,41 @@ class Prior:
         """Derivative of :meth:`logpdf` with respect to ``x`` (inside the support)."""
         raise NotImplementedError
 
+    def log_density_terms(self) -> tuple[float, float, float, float, float] | None:
+        """``(A, B, C, D, E)`` with ``logpdf(x) = c + A x + B x^2 + C log x + D log(1 - x)
+        + E (log x)^2`` on the support, or ``None`` when the family is not of that form.
+
+        Compiled MAP fits (:mod:`modfit.kernels.learner_fit`) read priors this
+        way; a family without it is fitted by scipy's optimiser instead.
+        """
+        return None
+
+    def compiled_row(self) -> np.ndarray | None:
+        """``[A, B, C, D, E, c, lo, hi]`` (see :meth:`log_density_terms`), or ``None``.
+
+        ``c`` is taken from :meth:`logpdf` at a point inside the support.
+        """
+        terms = self.log_density_terms()
+        if terms is None:
+            return None
+        A, B, C, D, E = terms
+        lo, hi = self.support
+        if math.isfinite(lo) and math.isfinite(hi):
+            x = 0.5 * (lo + hi)
+        elif math.isfinite(lo):
+            x = lo + 1.0
+        elif math.isfinite(hi):
+            x = hi - 1.0
+        else:
+            x = float(getattr(self, "mu", 0.0))
+        core = A * x + B * x * x
+        if C or E:
+            core += C * math.log(x) + E * math.log(x) ** 2
+        if D:
+            core += D * math.log1p(-x)
+        c = float(self.logpdf(x)) - core
+        return np.array([A, B, C, D, E, c, lo, hi], dtype=float)
+
     def sample(self, rng: np.random.Generator, size=None) -> float | np.ndarray:
         """Draw ``size`` values with the generator ``rng``."""
         raise NotImplementedError
@@ -148,6 +183,10 @@ class Normal(Prior):
         x = np.asarray(x, dtype=float)
         return _finish(-(x - self.mu) / self.sigma**2, x)
 
+    def log_density_terms(self):
+        v = self.sigma**2
+        return (self.mu / v, -0.5 / v, 0.0, 0.0, 0.0)
+
     def sample(self, rng, size=None):
         return rng.normal(self.mu, self.sigma, size)
 
@@ -178,6 +217,9 @@ class Beta(Prior):
     def grad_logpdf(self, x):
         x = np.asarray(x, dtype=float)
         return _finish(_c_over(self.a - 1, x) - _c_over(self.b - 1, 1.0 - x), x)
+
+    def log_density_terms(self):
+        return (0.0, 0.0, self.a - 1.0, self.b - 1.0, 0.0)
 
     def sample(self, rng, size=None):
         return rng.beta(self.a, self.b, size)
@@ -214,6 +256,9 @@ class Gamma(Prior):
         x = np.asarray(x, dtype=float)
         return _finish(_c_over(self.shape - 1, x) - 1.0 / self.scale, x)
 
+    def log_density_terms(self):
+        return (-1.0 / self.scale, 0.0, self.shape - 1.0, 0.0, 0.0)
+
     def sample(self, rng, size=None):
         return rng.gamma(self.shape, self.scale, size)
 
@@ -248,6 +293,10 @@ class LogNormal(Prior):
             z = (np.log(x) - self.mu) / self.sigma
             return _finish(-(z / self.sigma + 1.0) / x, x)
 
+    def log_density_terms(self):
+        v = self.sigma**2
+        return (0.0, 0.0, self.mu / v - 1.0, 0.0, -0.5 / v)
+
     def sample(self, rng, size=None):
         return rng.lognormal(self.mu, self.sigma, size)
 
@@ -277,6 +326,9 @@ class Uniform(Prior):
         x = np.asarray(x, dtype=float)
         return _finish(np.zeros_like(x), x)
 
+    def log_density_terms(self):
+        return (0.0, 0.0, 0.0, 0.0, 0.0)
+
     def sample(self, rng, size=None):
         return rng.uniform(self.lo, self.hi, size)
 
@@ -304,6 +356,9 @@ class HalfNormal(Prior):
     def grad_logpdf(self, x):
         x = np.asarray(x, dtype=float)
         return _finish(-x / self.sigma**2, x)
+
+    def log_density_terms(self):
+        return (0.0, -0.5 / self.sigma**2, 0.0, 0.0, 0.0)
 
     def sample(self, rng, size=None):
         return np.abs(rng.normal(0.0, self.sigma, size))
@@ -355,6 +410,10 @@ class TruncNormal(Prior):
     def grad_logpdf(self, x):
         x = np.asarray(x, dtype=float)
         return _finish(-(x - self.mu) / self.sigma**2, x)
+
+    def log_density_terms(self):
+        v = self.sigma**2
+        return (self.mu / v, -0.5 / v, 0.0, 0.0, 0.0)
 
     def sample(self, rng, size=None):
         from scipy import stats
