@@ -14,19 +14,22 @@ scipy path, which handles those cases and says how.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 
 from modfit.fitting.finish import StartRun
-from modfit.fitting.objective import GaussianPrior, NaturalPrior, Problem
+from modfit.fitting.objective import GTOL, GaussianPrior, NaturalPrior, Problem, flat_point
 from modfit.fitting.starts import Z_LIMIT
 
-__all__ = ["compiled_plan", "run_compiled_starts"]
+__all__ = ["CompiledPlan", "compiled_plan", "run_compiled_starts"]
 
-#: A line search that stopped where max |gradient| <= this * max(1, |objective|)
-#: counts as converged (as in :mod:`modfit.fitting.optimize`).
-FLAT_GRADIENT = 1e-4
-GTOL = 1e-6
+
+class CompiledPlan(NamedTuple):
+    """What the compiled call needs beyond the problem: the kernel and the prior's rows."""
+
+    code: int
+    prior: np.ndarray
 
 
 def _messages(lf) -> dict[int, str]:
@@ -39,8 +42,8 @@ def _messages(lf) -> dict[int, str]:
     }
 
 
-def compiled_plan(problem: Problem) -> int | None:
-    """The kernel code for ``problem``, or ``None`` when it must use scipy.
+def compiled_plan(problem: Problem) -> CompiledPlan | None:
+    """The kernel and prior rows for ``problem``, or ``None`` when it must use scipy.
 
     Maximum-likelihood problems, MAP problems whose priors all have a
     compiled form (:meth:`~modfit.models.priors.Prior.compiled_row`; every
@@ -49,9 +52,13 @@ def compiled_plan(problem: Problem) -> int | None:
     covering the free set.
     """
     compiled = problem.view.spec.compiled
-    if problem.optimizer != "auto" or compiled is None or prior_rows(problem) is None:
+    if problem.optimizer != "auto" or compiled is None:
         return None
-    return compiled.kernel(problem.view.base, problem.view.index)
+    code = compiled.kernel(problem.view.base, problem.view.index)
+    prior = prior_rows(problem)
+    if code is None or prior is None:
+        return None
+    return CompiledPlan(code, prior)
 
 
 def prior_rows(problem: Problem) -> np.ndarray | None:
@@ -83,7 +90,7 @@ def prior_rows(problem: Problem) -> np.ndarray | None:
 def run_compiled_starts(
     problem: Problem,
     Z0: np.ndarray,
-    code: int,
+    plan: CompiledPlan,
     *,
     tol: float,
     maxiter: int,
@@ -98,8 +105,6 @@ def run_compiled_starts(
     kinds = np.ascontiguousarray(transform.kind, dtype=np.int64)
     z_hi = np.where(kinds == lf.NONE, np.inf, Z_LIMIT)
     messages = _messages(lf)
-    prior = prior_rows(problem)
-    assert prior is not None
     compiled = view.spec.compiled
     assert compiled is not None
     layout, base, dims, steps, rewards = compiled.arrays(problem.data)
@@ -108,27 +113,23 @@ def run_compiled_starts(
     evals, iters = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
     finite_rows = np.isfinite(Z0).all(axis=1)
     lf.minimize_starts(
-        code, np.where(finite_rows[:, None], Z0, 0.0), kinds, transform.lower, transform.upper,
+        plan.code, np.where(finite_rows[:, None], Z0, 0.0), kinds, transform.lower, transform.upper,
         -z_hi, z_hi, view.base.copy(), np.ascontiguousarray(view.index, dtype=np.int64),
-        layout, base, dims, steps, rewards, prior, tol, GTOL, maxiter, Z, G, f,
+        layout, base, dims, steps, rewards, plan.prior, tol, GTOL, maxiter, Z, G, f,
         status, evals, iters,
     )
     runs = []
     for r in range(n):
         s = int(status[r])
-        gmax = float(np.max(np.abs(G[r]))) if k else 0.0
-        flat = s == lf.LINE_SEARCH and gmax <= FLAT_GRADIENT * max(1.0, abs(f[r]))
+        flat = flat_point(float(f[r]), G[r]) if s == lf.LINE_SEARCH else None
         if not finite_rows[r] or s in (lf.START_IMPOSSIBLE, lf.BAD_GRADIENT) or (
-            s == lf.LINE_SEARCH and not flat
+            s == lf.LINE_SEARCH and flat is None
         ):
-            problem.reset_counts()
-            run = fallback(Z0[r])
+            run = fallback(Z0[r])  # resets and counts the problem's evaluations
             run.n_fev, run.n_gev = problem.n_fev + int(evals[r]), problem.n_gev + int(evals[r])
             run.message = f"{run.message} (re-run by scipy's L-BFGS-B)"
         else:
-            msg = messages[s]
-            if flat:
-                msg = f"{msg} at a flat point (max |gradient| {gmax:.2g})"
+            msg = messages[s] if flat is None else f"{messages[s]} {flat}"
             run = StartRun(Z[r].copy(), -float(f[r]), s != lf.MAXITER, msg,
                            n_fev=int(evals[r]), n_gev=int(evals[r]))
         runs.append(run)

@@ -37,10 +37,28 @@ from modfit.fitting.transforms import Transform
 from modfit.models.priors import Prior
 from modfit.models.spec import FreeParams
 
-__all__ = ["PENALTY", "GaussianPrior", "NaturalPrior", "Problem"]
+__all__ = ["GTOL", "PENALTY", "GaussianPrior", "NaturalPrior", "Problem", "flat_point"]
 
 PENALTY = 1e10
 """The objective L-BFGS-B sees where the model is impossible."""
+
+GTOL = 1e-6
+"""Both optimisers stop when the largest projected gradient is at most this."""
+
+_FLAT_GRADIENT = 1e-4
+"""A line search that gave up where max |gradient| <= this * max(1, |objective|) converged."""
+
+
+def flat_point(f: float, g: np.ndarray) -> str | None:
+    """The note for a failed line search at a flat point, or ``None`` if the point is not flat.
+
+    A line search gives up when rounding (or finite-difference) noise
+    dominates, often at the optimum: only a flat gradient counts as converged.
+    """
+    gmax = float(np.max(np.abs(g))) if g.size else 0.0
+    if gmax <= _FLAT_GRADIENT * max(1.0, abs(f)):
+        return f"at a flat point (max |gradient| {gmax:.2g})"
+    return None
 
 _GRAD_REL = 6e-6  # ~eps**(1/3): central-difference step, relative to max(1, |z|)
 

@@ -33,7 +33,7 @@ from modfit.common import child_seeds
 from modfit.errors import ModelSpecError
 from modfit.fitting.compiled_starts import compiled_plan, run_compiled_starts
 from modfit.fitting.finish import StartRun, finish_fit
-from modfit.fitting.objective import PENALTY, NaturalPrior, Problem
+from modfit.fitting.objective import GTOL, PENALTY, NaturalPrior, Problem, flat_point
 from modfit.fitting.results import FitResult, SubjectFit
 from modfit.fitting.starts import resolve_priors, start_points, z_bounds
 from modfit.fitting.transforms import Transform
@@ -43,9 +43,6 @@ from modfit.models.spec import FreeParams, ModelSpec
 __all__ = ["ConvergenceWarning", "OPTIMIZERS", "fit_subject", "fit_subjects", "run_starts",
            "Problem"]
 
-#: A line search that stopped where max |gradient| <= this * max(1, |objective|)
-#: counts as converged.
-_FLAT_GRADIENT = 1e-4
 
 
 class ConvergenceWarning(UserWarning):
@@ -80,7 +77,7 @@ def _one_start(problem: Problem, z0: np.ndarray, bounds, tol: float, maxiter: in
     from scipy.optimize import minimize  # here: importing it costs 0.3 s of start-up
 
     r = minimize(problem.objective, z0, jac=True, method="L-BFGS-B", bounds=bounds,
-                 options={"ftol": tol, "gtol": 1e-6, "maxiter": maxiter})
+                 options={"ftol": tol, "gtol": GTOL, "maxiter": maxiter})
     z = np.asarray(r.x, dtype=float)
     msg = str(r.message)
     if not np.all(np.isfinite(z)):
@@ -99,12 +96,10 @@ def _one_start(problem: Problem, z0: np.ndarray, bounds, tol: float, maxiter: in
                         f"({_describe(problem, z)}; {msg})")
     ok = bool(r.success)
     if not ok and "ABNORMAL" in msg and g is not None:
-        # the line search gives up when rounding (or finite-difference) noise
-        # dominates, often at the optimum: accept only a flat gradient
-        gmax = float(np.max(np.abs(g))) if g.size else 0.0
-        if gmax <= _FLAT_GRADIENT * max(1.0, abs(f)):
+        note = flat_point(f, g)
+        if note is not None:
             ok = True
-            msg = f"{msg} at a flat point (max |gradient| {gmax:.2g})"
+            msg = f"{msg} {note}"
     if problem.n_bad_grad > bad_en_route:
         ok = False
         msg = (f"{msg}; NOT converged: the exact gradient is not finite at the optimum "
@@ -134,9 +129,9 @@ def run_starts(
         run.n_fev, run.n_gev = problem.n_fev, problem.n_gev
         return run
 
-    code = compiled_plan(problem)
-    if code is not None:
-        runs = run_compiled_starts(problem, Z0, code, tol=tol, maxiter=maxiter,
+    plan = compiled_plan(problem)
+    if plan is not None:
+        runs = run_compiled_starts(problem, Z0, plan, tol=tol, maxiter=maxiter,
                                    fallback=one_start)
     else:
         runs = [one_start(z0) for z0 in np.atleast_2d(Z0)]

@@ -131,9 +131,8 @@ def _natural_prior(prior, z, kinds, t_lo, t_hi, x, dx_dz, g_out):
             dlp -= D / (1.0 - xi)
         zi = z[i]
         if kinds[i] == BOTH:  # log(hi - lo) - softplus(z) - softplus(-z)
-            sp = max(zi, 0.0) + math.log1p(math.exp(-abs(zi)))
-            lp += math.log(t_hi[i] - t_lo[i]) - 2.0 * sp + zi
             e = math.exp(-abs(zi))
+            lp += math.log(t_hi[i] - t_lo[i]) - 2.0 * (max(zi, 0.0) + math.log1p(e)) + zi
             s = 1.0 / (1.0 + e) if zi >= 0 else e / (1.0 + e)
             dlj = 1.0 - 2.0 * s
         elif kinds[i] == NONE:

@@ -370,8 +370,6 @@ class AgentModel:
             return ll, grad
 
         def compiled_kernel(theta: np.ndarray, which: np.ndarray) -> int | None:
-            if not exact:
-                return None
             if myopic_rule and gamma_col not in which and theta[gamma_col] == 0.0:
                 return learner_fit.KERNEL_MYOPIC
             return learner_fit.KERNEL_REPLAY

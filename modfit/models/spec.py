@@ -107,9 +107,9 @@ class ModelSpec:
         MAP, EM) or is refused (NUTS).
     compiled : CompiledLikelihood, optional
         How the compiled optimiser reaches the model's value-and-gradient
-        kernel; maximum-likelihood fits then run every start of a subject in
-        one compiled call (:mod:`modfit.fitting.compiled_starts`). Without it
-        they use scipy's L-BFGS-B on ``loglik_grad``.
+        kernel; MLE and MAP fits and EM's E-steps then run every start of a
+        subject in one compiled call (:mod:`modfit.fitting.compiled_starts`).
+        Without it they use scipy's L-BFGS-B on ``loglik_grad``.
     """
 
     name: str
