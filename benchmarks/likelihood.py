@@ -7,9 +7,9 @@ Prints
    Python reference, for the bandit, the bimanual models and the walkway expert;
 2. optimiser evaluations per start and the fit's CPU time on a simulated
    bandit data set (45 subjects x 200 trials in 20 blocks of 10, two arms,
-   rewards in {-1, 0, 1, 2}, values reset each block): the exact gradient
-   with the compiled L-BFGS (what ``modfit fit`` runs) and with scipy's
-   L-BFGS-B, and finite differences;
+   rewards in {-1, 0, 1, 2}, values reset each block), MLE and MAP: the
+   exact gradient with the compiled L-BFGS (what ``modfit fit`` runs) and
+   with scipy's L-BFGS-B (``optimizer="scipy"``), and finite differences;
 3. the whole process ``python -m modfit fit data.csv --task bandit --columns ...
    --starts 5`` on that data set: the first run with an empty numba cache
    (compiles) and later runs (cached kernels), and the same with
@@ -158,25 +158,31 @@ def evaluations_table(bandit_log) -> None:
     spec = m.spec(bandit_log.meta)
     datasets, _, _ = prepare_datasets(m, bandit_log)
     free = m.default_free_for(bandit_log.meta)
-    variants = {}
-    if spec.compiled is not None:
-        variants["exact, compiled L-BFGS"] = spec
-    if spec.loglik_grad is not None:
-        variants["exact, scipy L-BFGS-B"] = dataclasses.replace(spec, compiled=None)
-    variants["finite differences"] = dataclasses.replace(spec, loglik_grad=None, compiled=None)
-    print(f"\n2. optimiser work per start, bandit, {len(datasets)} subjects x 5 starts, in process")
-    print(f"{'gradient, optimiser':24s} {'values/start':>13s} {'gradients/start':>16s} "
-          f"{'sum loglik':>12s} {'fit CPU s':>10s} {'ratio':>6s}")
-    first = None
-    for label, s in variants.items():
-        fit_subjects(s, dict(list(datasets.items())[:1]), free=free, starts=5, progress=False)
+    no_gradient = dataclasses.replace(spec, loglik_grad=None)
+    # (label, spec, method, optimizer); each method's first row is its ratios' base
+    variants = [
+        ("MLE, exact, compiled L-BFGS", spec, "mle", "auto"),
+        ("MLE, exact, scipy L-BFGS-B", spec, "mle", "scipy"),
+        ("MLE, finite differences", no_gradient, "mle", "scipy"),
+        ("MAP, exact, compiled L-BFGS", spec, "map", "auto"),
+        ("MAP, exact, scipy L-BFGS-B", spec, "map", "scipy"),
+    ]
+    print(f"\n2. optimiser work per start, bandit, {len(datasets)} subjects x 5 starts, in process "
+          "(MAP: the model's declared priors)")
+    print(f"{'method, gradient, optimiser':30s} {'values/start':>13s} {'gradients/start':>16s} "
+          f"{'sum logpost':>12s} {'fit CPU s':>10s} {'ratio':>6s}")
+    first: dict[str, float] = {}
+    for label, s, method, optimizer in variants:
+        kw = dict(free=free, starts=5, progress=False, method=method, optimizer=optimizer)
+        fit_subjects(s, dict(list(datasets.items())[:1]), **kw)
         t0 = time.process_time()
-        r = fit_subjects(s, datasets, free=free, starts=5, progress=False)
+        r = fit_subjects(s, datasets, **kw)
         elapsed = time.process_time() - t0
-        first = first or elapsed
+        base = first.setdefault(method, elapsed)
         ev = r.evaluations()
-        print(f"{label:24s} {ev['mean_fev_per_start']:13.1f} {ev['mean_gev_per_start']:16.1f} "
-              f"{r.loglik_.sum():12.3f} {elapsed:10.3f} {elapsed / first:5.1f}x")
+        logpost = sum(f.logpost for f in r.fits)
+        print(f"{label:30s} {ev['mean_fev_per_start']:13.1f} {ev['mean_gev_per_start']:16.1f} "
+              f"{logpost:12.3f} {elapsed:10.3f} {elapsed / base:5.1f}x")
 
 
 # -- 3. the whole process ---------------------------------------------------------------
