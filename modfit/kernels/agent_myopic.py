@@ -9,18 +9,29 @@ episode-end rule does not matter. These kernels are the steps of
 tests compare them with the generic kernel and with the plain-Python
 reference.
 
-What makes them fast: no pending updates and no variance table; the softmax
-log-probability is ``-log sum_b exp(x_b)`` with ``x_b = (U_b - U_a) / tau``
-(``U`` the summed values, ``a`` the chosen action), one ``exp`` per action
-other than the chosen one and no ``log`` per step: the sums are multiplied
-together and their ``log`` taken when the product grows large and at the end.
-A module choosing among more than two actions alone keeps the table
-``E = exp((Q - c_row) / tau)`` (``c_row`` a per-row offset, moved when an
-entry leaves ``exp(+-E_RANGE)``; until then the row is scored the shifted
-way), refreshed with one ``exp`` when a value changes, so its sum costs no
-``exp`` at all. A step whose largest ``x_b``
-exceeds ``X_BIG`` (a nearly impossible choice) is scored by the shifted,
-overflow-free form instead.
+What makes them fast: no pending updates and no variance table, and the
+values never depend on the choice probabilities.
+
+- Every softmax one module's over two actions (the bandit and the bimanual
+  models but the joint one): the replay runs in two passes. The first is the
+  recurrence alone; it stores each choice's offset
+  ``x = (Q_other - Q_chosen) / tau`` and, for the gradient, its sensitivity
+  ``d(Q_other - Q_chosen)``. The second scores every choice at once in SIMD
+  loops (:mod:`modfit.kernels.choice_scores`): ``log p = -softplus(x)`` and
+  the gradient ``-sum p (dx - x dtau) / tau`` with ``p = sigmoid(x)``.
+- Otherwise the softmax log-probability is ``-log sum_b exp(x_b)`` with
+  ``x_b = (U_b - U_a) / tau`` (``U`` the summed values, ``a`` the chosen
+  action), one ``exp`` per action other than the chosen one and no ``log`` per
+  step: the sums are multiplied together and their ``log`` taken when the
+  product grows large and at the end. A module choosing among more than two
+  actions alone keeps the table ``E = exp((Q - c_row) / tau)`` (``c_row`` a
+  per-row offset, moved when an entry leaves ``exp(+-E_RANGE)``; until then
+  the row is scored the shifted way), refreshed with one ``exp`` when a value
+  changes, so its sum costs no ``exp`` at all. A step whose largest ``x_b``
+  exceeds ``X_BIG`` (a nearly impossible choice) is scored by the shifted,
+  overflow-free form instead. (Scoring these in a second pass too was
+  measured slower: the table needs one ``exp`` per step, the second pass one
+  per action.)
 
 These kernels inline ``settings_from`` and ``unit_rows`` of
 :mod:`modfit.kernels.agent_grad`; numba's cache does not see a change there, so
@@ -48,6 +59,7 @@ from modfit.kernels.agent_grad import (
     settings_from,
     unit_rows,
 )
+from modfit.kernels.choice_scores import logistic_moments, softplus_each, softplus_sum
 
 #: Above this offset ``exp`` is not multiplied into the running product.
 X_BIG = 30.0
@@ -232,7 +244,9 @@ def myopic_loglik(theta, layout, base, dims, steps, rewards):
 def _two_choice_loglik(theta, layout, base, dims, steps, rewards):
     """:func:`myopic_loglik` when every softmax is one module's over two actions.
 
-    The same arithmetic, with each module scored and updated in one pass.
+    The recurrence runs first and stores each choice's offset
+    ``x = (Q_other - Q_chosen) / tau``; :mod:`modfit.kernels.choice_scores` then
+    scores all choices at once (``log p = -softplus(x)``).
     """
     hp = settings_from(theta, layout, base)
     alpha, beta, itau = hp[HP_ALPHA], hp[HP_BETA], 1.0 / hp[HP_TAU]
@@ -240,7 +254,8 @@ def _two_choice_loglik(theta, layout, base, dims, steps, rewards):
     T = steps.shape[0]
     M = (steps.shape[1] - 1) // 2
     Q, R = np.empty(dims[D_ROWS] * 2), np.empty(dims[D_ROWS] * 2)
-    log_part, product = 0.0, 1.0
+    x = np.empty(T * M)
+    c = 0
     for t in range(T):
         if t == 0 or (reset_each and (steps[t, 0] & FIRST) != 0):
             Q[:] = hp[HP_Q0]
@@ -258,14 +273,8 @@ def _two_choice_loglik(theta, layout, base, dims, steps, rewards):
                 continue
             a = steps[t, 1 + M + i]
             e = row + a
-            x_o = (Q[row + 1 - a] - Q[e]) * itau
-            if x_o < X_BIG:
-                product *= 1.0 + np.exp(x_o)
-            else:
-                log_part += x_o + np.log1p(np.exp(-x_o))
-            if product > PRODUCT_MAX:
-                log_part += np.log(product)
-                product = 1.0
+            x[c] = (Q[row + 1 - a] - Q[e]) * itau
+            c += 1
             if credit == CREDIT_FIXED:
                 R[e] += beta * delta
             elif credit == CREDIT_NOISE:
@@ -273,7 +282,7 @@ def _two_choice_loglik(theta, layout, base, dims, steps, rewards):
             else:
                 R[e] += beta * (rewards[t, 1 + i] - R[e])
             Q[e] += alpha * (R[e] - Q[e])
-    return -(log_part + np.log(product))
+    return -softplus_sum(x[:c], np.empty(c))
 
 
 @njit(cache=True, nogil=True)
@@ -426,12 +435,18 @@ def myopic_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_ou
 @njit(cache=True, nogil=True)
 def _two_choice_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_out,
                             grad_out):
-    """:func:`myopic_loglik_grad` when every softmax is one module's over two actions."""
+    """:func:`myopic_loglik_grad` when every softmax is one module's over two actions.
+
+    As :func:`_two_choice_loglik`, with each choice's ``d(Q_other - Q_chosen)``
+    stored beside its offset; the score's derivative is then
+    ``-sum p (dx - x dtau) / tau`` with ``p = sigmoid(x)``, in one pass.
+    """
     hp = settings_from(theta, layout, base)
     alpha, beta, itau = hp[HP_ALPHA], hp[HP_BETA], 1.0 / hp[HP_TAU]
     units = unit_rows(which, layout, theta.shape[0])
     d_alpha, d_beta, d_tau = units[HP_ALPHA], units[HP_BETA], units[HP_TAU]
     credit, reset_each = dims[D_CREDIT], dims[D_RESET] == 1
+    fixed = credit == CREDIT_FIXED
     T = steps.shape[0]
     M = (steps.shape[1] - 1) // 2
     K = which.shape[0]
@@ -439,10 +454,8 @@ def _two_choice_loglik_grad(theta, which, layout, base, dims, steps, rewards, lo
     Q, R = np.empty(n), np.empty(n)
     dQ, dR = np.empty((n, K)), np.empty((n, K))
     d_delta = np.empty(K)
-    keep_logp = logp_out.shape[0] == T
-    for k in range(K):
-        grad_out[k] = 0.0
-    log_part, product = 0.0, 1.0
+    x, dx = np.empty(T * M), np.empty((T * M, K))
+    c = 0
     for t in range(T):
         if t == 0 or (reset_each and (steps[t, 0] & FIRST) != 0):
             Q[:] = hp[HP_Q0]
@@ -453,7 +466,7 @@ def _two_choice_loglik_grad(theta, which, layout, base, dims, steps, rewards, lo
                     dR[e, k] = units[HP_R0, k]
         G = rewards[t, 0]
         delta = G
-        if credit == CREDIT_FIXED:
+        if fixed:
             for k in range(K):
                 d_delta[k] = 0.0
             for i in range(M):
@@ -463,36 +476,21 @@ def _two_choice_loglik_grad(theta, which, layout, base, dims, steps, rewards, lo
                     delta -= R[e]
                     for k in range(K):
                         d_delta[k] -= dR[e, k]
-        step_lp = 0.0
         for i in range(M):
             row = steps[t, 1 + i]
             if row < 0:
                 continue
             a = steps[t, 1 + M + i]
             e, o = row + a, row + 1 - a
-            x_o = (Q[o] - Q[e]) * itau
-            if x_o < X_BIG:
-                e_o = np.exp(x_o)
-                s = 1.0 + e_o
-                product *= s
-                p = e_o / s
-                step_lp -= np.log(s) if keep_logp else 0.0
-            else:
-                log_part += x_o + np.log1p(np.exp(-x_o))
-                p = 1.0 / (1.0 + np.exp(-x_o))
-                step_lp -= x_o + np.log1p(np.exp(-x_o)) if keep_logp else 0.0
-            if product > PRODUCT_MAX:
-                log_part += np.log(product)
-                product = 1.0
-            # one pass over the parameters: the score's derivative, then the
+            x[c] = (Q[o] - Q[e]) * itau
+            # one pass over the parameters: the offset's derivative, then the
             # credit and value updates' (d rhat and dQ at the old tables)
-            fixed = credit == CREDIT_FIXED
             target = G if credit == CREDIT_NOISE else rewards[t, 1 + i]
             err = delta if fixed else target - R[e]
             r_new = R[e] + beta * err
             q_err = r_new - Q[e]
             for k in range(K):
-                grad_out[k] -= p * ((dQ[o, k] - dQ[e, k]) - x_o * d_tau[k]) * itau
+                dx[c, k] = dQ[o, k] - dQ[e, k]
                 if fixed:
                     dr = dR[e, k] + d_beta[k] * delta + beta * d_delta[k]
                 else:
@@ -501,9 +499,30 @@ def _two_choice_loglik_grad(theta, which, layout, base, dims, steps, rewards, lo
                 dQ[e, k] += d_alpha[k] * q_err + alpha * (dr - dQ[e, k])
             R[e] = r_new
             Q[e] += alpha * q_err
-        if keep_logp:
-            logp_out[t] = step_lp
-    return -(log_part + np.log(product))
+            c += 1
+    x, dx = x[:c], dx[:c]
+    e_abs = np.empty(c)
+    total = softplus_sum(x, e_abs)
+    px = logistic_moments(x, e_abs, dx, grad_out)
+    for k in range(K):
+        grad_out[k] = -(grad_out[k] - px * d_tau[k]) * itau
+    if logp_out.shape[0] == T:
+        scores = np.empty(c)
+        softplus_each(x, e_abs, scores)
+        _per_step_logp(steps, M, scores, logp_out)
+    return -total
+
+
+@njit(cache=True, nogil=True)
+def _per_step_logp(steps, M, scores, logp_out):
+    """``logp_out[t]``: minus the summed scores of step ``t``'s choices, in replay order."""
+    c = 0
+    for t in range(steps.shape[0]):
+        logp_out[t] = 0.0
+        for i in range(M):
+            if steps[t, 1 + i] >= 0:
+                logp_out[t] -= scores[c]
+                c += 1
 
 
 @njit(cache=True, nogil=True)
