@@ -2,8 +2,10 @@
 
 Prints
 
-1. ns/step of each model's log-likelihood alone and with its exact gradient
-   (the models' own ``spec.loglik`` / ``spec.loglik_grad``), against the plain
+1. ns/step of each model's log-likelihood alone and with its exact gradient,
+   through the models' own ``spec.loglik`` / ``spec.loglik_grad`` (a call from
+   Python) and as the kernel itself, called from compiled code as the compiled
+   optimiser calls it (``benchmarks/compiled_calls.py``), against the plain
    Python reference, for the bandit, the bimanual models and the walkway expert;
 2. optimiser evaluations per start and the fit's CPU time on a simulated
    bandit data set (45 subjects x 200 trials in 20 blocks of 10, two arms,
@@ -39,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.compiled_calls import kernel_seconds
 from benchmarks.timing import best_of, per_call
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -130,10 +133,11 @@ def kernel_table(bandit_log, t_min: float) -> None:
         cases["walkway-expert (VR subject 31)"] = expert_case(VR / "subj31")
     else:
         print(f"(no walkway VR data at {VR}: expert case skipped)")
-    print("1. log-likelihood through the model's spec functions, CPU ns per step (targets: "
-          "value <= 15, value + 2 gradients <= 40)")
+    print("1. log-likelihood, CPU ns per step: through the model's spec functions (a Python "
+          "call) and the kernel itself,\n   called from compiled code as the compiled optimiser "
+          "calls it (targets, for the kernel: value <= 15, value + 2 gradients <= 40)")
     print(f"{'model':34s} {'steps':>6s} {'free':>4s} {'value':>8s} {'value+grad':>11s} "
-          f"{'reference':>10s} {'ref/value':>9s}")
+          f"{'kernel':>7s} {'k+grad':>7s} {'reference':>10s} {'ref/value':>9s}")
     for name, (spec, theta, which, data, reference) in cases.items():
         steps = spec.n_obs(data)
         t_value = per_call(functools.partial(spec.loglik, theta, data), t_min) / steps * 1e9
@@ -143,8 +147,11 @@ def kernel_table(bandit_log, t_min: float) -> None:
             grad_text = f"{t_grad:11.1f}"
         else:
             grad_text = f"{'n/a':>11s}"
+        inner = kernel_seconds(spec, theta, data, which, t_min)
+        inner_text = (f"{inner[0] / steps * 1e9:7.1f} {inner[1] / steps * 1e9:7.1f}"
+                      if inner else f"{'n/a':>7s} {'n/a':>7s}")
         t_ref = per_call(reference, t_min / 4) / steps * 1e9
-        print(f"{name:34s} {steps:6d} {len(which):4d} {t_value:8.1f} {grad_text} "
+        print(f"{name:34s} {steps:6d} {len(which):4d} {t_value:8.1f} {grad_text} {inner_text} "
               f"{t_ref:10.0f} {t_ref / t_value:8.0f}x")
 
 

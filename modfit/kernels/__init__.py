@@ -12,6 +12,9 @@ module                          kernels
                                 packed step arrays its kernels read
 ``agent_myopic``                the same for gamma = 0 delta-rule learners
                                 (bandit, bimanual), specialised for speed
+``choice_scores``               two-action softmax scores of a whole replay at
+                                once (softplus, its weights, an in-line exp),
+                                the second pass of ``agent_myopic``
 ``episode``                     the one act -> step -> learn loop that every
                                 simulation (``run_agent``, the chapter's
                                 studies) runs
