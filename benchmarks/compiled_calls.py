@@ -28,11 +28,11 @@ def _value_calls(n, theta, layout, base, dims, steps, rewards):
 
 
 @njit
-def _value_grad_calls(n, theta, which, layout, base, dims, steps, rewards, grad):
+def _value_grad_calls(n, theta, which, layout, base, dims, steps, rewards, grad, k_size):
     total, no_logp = 0.0, np.empty(0)
     for _ in range(n):
-        total += agent_myopic.myopic_loglik_grad(theta, which, layout, base, dims, steps,
-                                                 rewards, no_logp, grad)
+        total += agent_myopic.myopic_loglik_grad_sized(theta, which, layout, base, dims, steps,
+                                                       rewards, no_logp, grad, k_size)
     return total
 
 
@@ -47,5 +47,5 @@ def kernel_seconds(spec, theta, data, which, t_min: float, n: int = 200):
     arrays = compiled.arrays(data)
     value = functools.partial(_value_calls, n, theta, *arrays)
     grad = functools.partial(_value_grad_calls, n, theta, which, *arrays,
-                             np.empty(which.shape[0]))
+                             np.empty(which.shape[0]), agent_myopic.k_size_for(len(which)))
     return per_call(value, t_min) / n, per_call(grad, t_min) / n

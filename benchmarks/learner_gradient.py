@@ -50,8 +50,11 @@ def kernels_for(model, spec, data, theta, which):
         def value():
             return agent_myopic.myopic_loglik(theta, *args)
 
+        k_size = agent_myopic.k_size_for(len(which))
+
         def value_grad():
-            return agent_myopic.myopic_loglik_grad(theta, which, *args, no_logp, grad)
+            return agent_myopic.myopic_loglik_grad_sized(theta, which, *args, no_logp, grad,
+                                                         k_size)
     else:
         rows = theta[None, :]
 

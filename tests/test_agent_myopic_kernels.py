@@ -111,3 +111,25 @@ def test_nearly_impossible_choices_stay_finite(case):
     assert np.isfinite(value) and value < -1e4
     assert value == pytest.approx(ll_gen, rel=1e-12) and ll_my == value
     np.testing.assert_allclose(g_my, g_gen, rtol=1e-9)
+
+
+@pytest.mark.parametrize("case", ["bandit", "hands", "joint", "separate-mixed"])
+def test_copies_compiled_for_the_parameter_count_equal_the_run_time_count(case):
+    modules, shared = MODULE_SETS[case]
+    d = random_log(np.random.default_rng(3), modules, shared, T=120)
+    cfg = AgentConfig(alpha=0.3, beta=0.2, tau=0.7, gamma=0.0, credit="fixed", q0=0.1, r0=-0.2)
+    theta, dims, steps, rewards = packed(cfg, modules, shared, d)
+    names = ["alpha", "beta", "tau", "q0", "r0"]
+    for K in range(1, len(names) + 1):
+        which = np.array([ORDER[n] for n in names[:K]], dtype=np.int64)
+        g_any, g_sized = np.empty(K), np.empty(K)
+        lp_any, lp_sized = np.empty(d.n_steps), np.empty(d.n_steps)
+        k_size = agent_myopic.k_size_for(K)
+        assert len(k_size) == (K if K <= agent_myopic.MAX_SIZED else 0)
+        ll_any = agent_myopic.myopic_loglik_grad(theta, which, LAYOUT, theta, dims, steps,
+                                                 rewards, lp_any, g_any)
+        ll_sized = agent_myopic.myopic_loglik_grad_sized(theta, which, LAYOUT, theta, dims, steps,
+                                                         rewards, lp_sized, g_sized, k_size)
+        assert ll_sized == pytest.approx(ll_any, rel=1e-14)
+        np.testing.assert_allclose(g_sized, g_any, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(lp_sized, lp_any, rtol=1e-14, atol=1e-14)

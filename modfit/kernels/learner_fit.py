@@ -43,7 +43,7 @@ import numpy as np
 from numba import njit
 
 from modfit.kernels.agent_grad import replay_loglik_grad
-from modfit.kernels.agent_myopic import myopic_loglik_grad
+from modfit.kernels.agent_myopic import k_size_for, myopic_loglik_grad_sized
 
 #: Which kernel the objective calls.
 KERNEL_MYOPIC, KERNEL_REPLAY = 0, 1
@@ -147,7 +147,7 @@ def _natural_prior(prior, z, kinds, t_lo, t_hi, x, dx_dz, g_out):
 
 @njit(cache=True, nogil=True, inline="always")
 def _objective(kernel, z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
-               prior, scratch, g_out):
+               prior, scratch, g_out, k_size):
     """``-loglik(x(z)) - logprior(z)`` and its gradient in ``z`` (into ``g_out``).
 
     Returns ``inf`` where the model is impossible. ``theta`` holds the held
@@ -164,7 +164,7 @@ def _objective(kernel, z, kinds, t_lo, t_hi, theta, which, layout, base, dims, s
     to_natural(z, kinds, t_lo, t_hi, x, dx_dz)
     for i in range(z.shape[0]):
         theta[which[i]] = x[i]
-    ll = kernel(theta, which, layout, base, dims, steps, rewards, np.empty(0), g_x)
+    ll = kernel(theta, which, layout, base, dims, steps, rewards, np.empty(0), g_x, k_size)
     k = z.shape[0]
     for i in range(k):
         g_out[i] = -g_x[i] * dx_dz[i]
@@ -219,7 +219,7 @@ def _direction(pg, S, Y, rho, n_pairs, newest, alpha, d):
 
 @njit(cache=True, nogil=True, inline="always")
 def _minimize_start(kernel, z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims,
-                   steps, rewards, prior, ftol, gtol, maxiter, z_out, g_out):
+                   steps, rewards, prior, ftol, gtol, maxiter, z_out, g_out, k_size):
     """One start: minimise from ``z0``; the end point into ``z_out``, its gradient ``g_out``.
 
     Returns ``(f, status, evaluations, iterations)``.
@@ -234,7 +234,7 @@ def _minimize_start(kernel, z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, lay
     for i in range(k):
         z[i] = min(max(z0[i], z_lo[i]), z_hi[i])
     f = _objective(kernel, z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
-                  prior, scratch, g)
+                  prior, scratch, g, k_size)
     n_eval = 1
     if not math.isfinite(f):
         return f, START_IMPOSSIBLE, n_eval, 0
@@ -259,7 +259,7 @@ def _minimize_start(kernel, z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, lay
             for i in range(k):
                 zt[i] = min(max(z[i] + t * d[i], z_lo[i]), z_hi[i])
             ft = _objective(kernel, zt, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps,
-                           rewards, prior, scratch, gt)
+                           rewards, prior, scratch, gt, k_size)
             n_eval += 1
             for i in range(k):
                 dz[i] = zt[i] - z[i]
@@ -307,11 +307,11 @@ def _minimize_start(kernel, z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, lay
 @njit(cache=True, nogil=True, inline="always")
 def _minimize_starts(kernel, Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims,
                      steps, rewards, prior, ftol, gtol, maxiter, Z_out, G_out, f_out, status_out,
-                     evals_out, iters_out):
+                     evals_out, iters_out, k_size):
     for r in range(Z0.shape[0]):
         f, status, n_eval, n_iter = _minimize_start(
             kernel, Z0[r], kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims, steps,
-            rewards, prior, ftol, gtol, maxiter, Z_out[r], G_out[r],
+            rewards, prior, ftol, gtol, maxiter, Z_out[r], G_out[r], k_size,
         )
         f_out[r] = f
         status_out[r] = status
@@ -319,38 +319,46 @@ def _minimize_starts(kernel, Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, la
         iters_out[r] = n_iter
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _replay_kernel(theta, which, layout, base, dims, steps, rewards, logp_out, grad_out, k_size):
+    """``replay_loglik_grad`` with the myopic kernel's signature (it has no sized copies)."""
+    return replay_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_out, grad_out)
+
+
 # One compiled entry point per kernel: the generic code above is inlined into
 # each, so a first run compiles only the kernel it uses, and both are cached.
+# ``k_size`` (see agent_myopic.k_size_for) gives one copy per number of free
+# parameters, compiled when first used.
 @njit(cache=True, nogil=True)
 def _starts_myopic(Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims, steps,
                    rewards, prior, ftol, gtol, maxiter, Z_out, G_out, f_out, status_out,
-                   evals_out, iters_out):
-    _minimize_starts(myopic_loglik_grad, Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout,
-                     base, dims, steps, rewards, prior, ftol, gtol, maxiter, Z_out, G_out, f_out,
-                     status_out, evals_out, iters_out)
+                   evals_out, iters_out, k_size):
+    _minimize_starts(myopic_loglik_grad_sized, Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which,
+                     layout, base, dims, steps, rewards, prior, ftol, gtol, maxiter, Z_out, G_out,
+                     f_out, status_out, evals_out, iters_out, k_size)
 
 
 @njit(cache=True, nogil=True)
 def _starts_replay(Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims, steps,
                    rewards, prior, ftol, gtol, maxiter, Z_out, G_out, f_out, status_out,
-                   evals_out, iters_out):
-    _minimize_starts(replay_loglik_grad, Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout,
+                   evals_out, iters_out, k_size):
+    _minimize_starts(_replay_kernel, Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout,
                      base, dims, steps, rewards, prior, ftol, gtol, maxiter, Z_out, G_out, f_out,
-                     status_out, evals_out, iters_out)
+                     status_out, evals_out, iters_out, k_size)
 
 
 @njit(cache=True, nogil=True)
 def _objective_myopic(z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
-                      prior, scratch, g_out):
-    return _objective(myopic_loglik_grad, z, kinds, t_lo, t_hi, theta, which, layout, base, dims,
-                      steps, rewards, prior, scratch, g_out)
+                      prior, scratch, g_out, k_size):
+    return _objective(myopic_loglik_grad_sized, z, kinds, t_lo, t_hi, theta, which, layout, base,
+                      dims, steps, rewards, prior, scratch, g_out, k_size)
 
 
 @njit(cache=True, nogil=True)
 def _objective_replay(z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
-                      prior, scratch, g_out):
-    return _objective(replay_loglik_grad, z, kinds, t_lo, t_hi, theta, which, layout, base, dims,
-                      steps, rewards, prior, scratch, g_out)
+                      prior, scratch, g_out, k_size):
+    return _objective(_replay_kernel, z, kinds, t_lo, t_hi, theta, which, layout, base, dims,
+                      steps, rewards, prior, scratch, g_out, k_size)
 
 
 def minimize_starts(code, Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims,
@@ -363,14 +371,21 @@ def minimize_starts(code, Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layou
     ``Z_out``/``G_out``, the objective, the status (``CONVERGED_GTOL`` ...),
     the evaluations and the iterations.
     """
-    run = _starts_myopic if code == KERNEL_MYOPIC else _starts_replay
+    run, k_size = _entry(code, _starts_myopic, _starts_replay, which)
     run(Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims, steps, rewards,
-        prior, ftol, gtol, maxiter, Z_out, G_out, f_out, status_out, evals_out, iters_out)
+        prior, ftol, gtol, maxiter, Z_out, G_out, f_out, status_out, evals_out, iters_out, k_size)
 
 
 def objective(code, z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
               prior, scratch, g_out):
     """The objective the optimiser minimises, at one point (see ``_objective``)."""
-    run = _objective_myopic if code == KERNEL_MYOPIC else _objective_replay
+    run, k_size = _entry(code, _objective_myopic, _objective_replay, which)
     return run(z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards, prior,
-               scratch, g_out)
+               scratch, g_out, k_size)
+
+
+def _entry(code, myopic, replay, which):
+    """The entry point for ``code`` and its ``k_size`` (the replay kernel has one copy)."""
+    if code == KERNEL_MYOPIC:
+        return myopic, k_size_for(len(which))
+    return replay, ()

@@ -303,7 +303,9 @@ class AgentModel:
         exact = self.credit != "kalman"
         myopic_rule = self.credit in ("fixed", "noise", "oracle")
 
-        myopic_value, myopic_grad = agent_myopic.myopic_loglik, agent_myopic.myopic_loglik_grad
+        myopic_value = agent_myopic.myopic_loglik
+        myopic_grad = agent_myopic.myopic_loglik_grad_sized
+        k_sizes = [agent_myopic.k_size_for(k) for k in range(len(params) + 1)]
         replay_grad = agent_grad.replay_loglik_grad
         theta_cols = np.flatnonzero(hp_cols >= 0)
         hp_targets = hp_cols[theta_cols]
@@ -360,13 +362,11 @@ class AgentModel:
             if type(theta) is not np.ndarray or theta.dtype is not _FLOAT64:
                 theta = np.asarray(theta, dtype=np.float64)
             grad = np.empty(which.shape[0])
-            kernel = (
-                myopic_grad
-                if myopic_rule and theta.item(gamma_col) == 0.0
-                else replay_grad
-            )
-            ll = kernel(theta, which, layout, base, data.dims, data.steps, data.rewards, no_logp,
-                        grad)
+            args = (theta, which, layout, base, data.dims, data.steps, data.rewards, no_logp, grad)
+            if myopic_rule and theta.item(gamma_col) == 0.0:
+                ll = myopic_grad(*args, k_sizes[which.shape[0]])
+            else:
+                ll = replay_grad(*args)
             return ll, grad
 
         def compiled_kernel(theta: np.ndarray, which: np.ndarray) -> int | None:
