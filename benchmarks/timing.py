@@ -15,22 +15,39 @@ def per_call(fn: Callable[[], object], min_time: float,
     """Seconds per call of ``fn`` on ``clock``: the best of ``repeats`` blocks.
 
     After one warm-up (compiling) call, each block calls ``fn`` until at
-    least ``min_time`` has passed. The default clock is the process's CPU
+    least ``min_time`` has passed. The clock is read once per batch of calls
+    (a batch lasts about a millisecond), since reading the process's CPU time
+    itself takes about a microsecond. The default clock is the process's CPU
     time, and the best block is reported: other work on the machine inflates
     both least.
     """
     fn()
+    batch = _batch_size(fn, clock)
     best = float("inf")
     for _ in range(repeats):
         n, t0 = 0, clock()
         while True:
-            fn()
-            n += 1
+            for _ in range(batch):
+                fn()
+            n += batch
             elapsed = clock() - t0
             if elapsed >= min_time:
                 break
         best = min(best, elapsed / n)
     return best
+
+
+def _batch_size(fn: Callable[[], object], clock: Callable[[], float],
+                target: float = 1e-3) -> int:
+    """Calls of ``fn`` that take about ``target`` seconds (at least one)."""
+    batch = 1
+    while True:
+        t0 = clock()
+        for _ in range(batch):
+            fn()
+        if clock() - t0 >= target or batch >= 1 << 20:
+            return batch
+        batch *= 2
 
 
 def best_of(fn: Callable[[], object], repeats: int = 3) -> float:
