@@ -76,3 +76,39 @@ def test_exp_into_agrees_with_exp_neg_abs_and_clamps_both_ends():
     scores.exp_neg_abs(-np.abs(y), neg)
     np.testing.assert_allclose(out[:3], neg[:3], rtol=0)
     np.testing.assert_allclose(out, np.exp(np.clip(y, -708, 708)), rtol=2.3e-16)
+
+
+
+@pytest.mark.parametrize(("n", "A", "scale"), [(1, 3, 1.0), (60, 4, 3.0), (300, 4, 3.0),
+                                               (50, 4, 400.0), (40, 9, 50.0)])
+def test_softmax_rows_equal_the_reference(n, A, scale):
+    """Unshifted (offsets below X_SHIFT) and shifted (larger) rows; the chosen offset is 0."""
+    rng = np.random.default_rng(n * A)
+    X = rng.normal(0.0, scale, (n, A))
+    X[np.arange(n), rng.integers(0, A, n)] = 0.0
+    D = rng.normal(size=(n, A, 2))
+    E, tops, S, g = np.empty((n, A)), np.empty(n), np.empty(n), np.empty(2)
+    total = scores.softmax_rows_sum(X, E, tops, S)
+    rows = X.tolist()
+    assert total == pytest.approx(math.fsum(ref.softmax_row_score(r) for r in rows), rel=1e-13)
+    px = scores.softmax_rows_moments(X, E, S, D, g, (0, 0))
+    g_ref, px_ref = ref.softmax_rows_moments(rows, D.tolist())
+    np.testing.assert_allclose(g, g_ref, rtol=1e-12, atol=1e-12)
+    assert px == pytest.approx(px_ref, rel=1e-12, abs=1e-12)
+    g_any = np.empty(2)
+    assert scores.softmax_rows_moments(X, E, S, D, g_any, ()) == pytest.approx(px, rel=1e-14)
+    np.testing.assert_allclose(g_any, g, rtol=1e-13)
+    each = np.empty(n)
+    scores.softmax_rows_each(tops, S, each)
+    np.testing.assert_allclose(each, [ref.softmax_row_score(r) for r in rows], rtol=1e-13,
+                               atol=1e-15)
+
+
+def test_softmax_rows_hand_worked_and_nan():
+    # offsets (0, log 3): p = (1/4, 3/4), -log p_chosen = log 4
+    X = np.array([[0.0, math.log(3.0), -math.inf]])
+    E, tops, S = np.empty((1, 3)), np.empty(1), np.empty(1)
+    assert scores.softmax_rows_sum(X, E, tops, S) == pytest.approx(math.log(4.0), rel=1e-15)
+    np.testing.assert_allclose(E[0] / S[0], [0.25, 0.75, 0.0], atol=1e-300, rtol=1e-15)
+    X = np.array([[0.0, np.nan, 1.0]])
+    assert np.isnan(scores.softmax_rows_sum(X, E, tops, S))

@@ -19,19 +19,22 @@ values never depend on the choice probabilities.
   ``d(Q_other - Q_chosen)``. The second scores every choice at once in SIMD
   loops (:mod:`modfit.kernels.choice_scores`): ``log p = -softplus(x)`` and
   the gradient ``-sum p (dx - x dtau) / tau`` with ``p = sigmoid(x)``.
-- Otherwise the softmax log-probability is ``-log sum_b exp(x_b)`` with
-  ``x_b = (U_b - U_a) / tau`` (``U`` the summed values, ``a`` the chosen
-  action), one ``exp`` per action other than the chosen one and no ``log`` per
-  step: the sums are multiplied together and their ``log`` taken when the
+- Every softmax one module's over the same ``A > 2`` actions (the joint
+  bimanual model): the same two passes, with a row of offsets
+  ``x_b = (Q_b - Q_chosen) / tau`` per choice, scored by
+  :func:`modfit.kernels.choice_scores.softmax_rows_sum`.
+- Otherwise (a softmax over summed modules, or modules with different
+  numbers of actions) the softmax log-probability is ``-log sum_b exp(x_b)``
+  with ``x_b = (U_b - U_a) / tau`` (``U`` the summed values, ``a`` the chosen
+  action), one ``exp`` per action other than the chosen one and no ``log``
+  per step: the sums are multiplied together and their ``log`` taken when the
   product grows large and at the end. A module choosing among more than two
   actions alone keeps the table ``E = exp((Q - c_row) / tau)`` (``c_row`` a
   per-row offset, moved when an entry leaves ``exp(+-E_RANGE)``; until then
   the row is scored the shifted way), refreshed with one ``exp`` when a value
   changes, so its sum costs no ``exp`` at all. A step whose largest ``x_b``
   exceeds ``X_BIG`` (a nearly impossible choice) is scored by the shifted,
-  overflow-free form instead. (Scoring these in a second pass too was
-  measured slower: the table needs one ``exp`` per step, the second pass one
-  per action.)
+  overflow-free form instead.
 
 These kernels inline ``settings_from`` and ``unit_rows`` of
 :mod:`modfit.kernels.agent_grad`; numba's cache does not see a change there, so
@@ -59,7 +62,14 @@ from modfit.kernels.agent_grad import (
     settings_from,
     unit_rows,
 )
-from modfit.kernels.choice_scores import logistic_moments, softplus_each, softplus_sum
+from modfit.kernels.choice_scores import (
+    logistic_moments,
+    softmax_rows_each,
+    softmax_rows_moments,
+    softmax_rows_sum,
+    softplus_each,
+    softplus_sum,
+)
 
 #: The most free parameters that get a gradient kernel compiled for their count.
 MAX_SIZED = 4
@@ -166,11 +176,26 @@ def _two_choice_modules(dims, M, shared):
     return True
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _one_module_rows(dims, M, shared):
+    """Every softmax is one module's, over the same ``A > 2`` actions (the joint bimanual case)."""
+    if shared and M > 1:
+        return False
+    A = dims[D_A]
+    for i in range(M):
+        if dims[D_NACT + i] != A:
+            return False
+    return A > 2
+
+
 @njit(cache=True, nogil=True)
 def myopic_loglik(theta, layout, base, dims, steps, rewards):
     """Log-likelihood of a myopic learner's actions (see the module docstring)."""
     if _two_choice_modules(dims, (steps.shape[1] - 1) // 2, dims[D_SHARED] == 1):
         return _two_choice_loglik(theta, layout, base, dims, steps, rewards)
+    if _one_module_rows(dims, (steps.shape[1] - 1) // 2, dims[D_SHARED] == 1):
+        return _rows_loglik_grad(theta, np.empty(0, dtype=np.int64), layout, base, dims, steps,
+                                 rewards, np.empty(0), np.empty(0), ())
     hp = settings_from(theta, layout, base)
     alpha, beta, itau = hp[HP_ALPHA], hp[HP_BETA], 1.0 / hp[HP_TAU]
     credit, shared, reset_each = dims[D_CREDIT], dims[D_SHARED] == 1, dims[D_RESET] == 1
@@ -316,6 +341,10 @@ def myopic_loglik_grad_sized(theta, which, layout, base, dims, steps, rewards, l
     """
     if _two_choice_modules(dims, (steps.shape[1] - 1) // 2, dims[D_SHARED] == 1):
         return _two_choice_loglik_grad(
+            theta, which, layout, base, dims, steps, rewards, logp_out, grad_out, k_size
+        )
+    if _one_module_rows(dims, (steps.shape[1] - 1) // 2, dims[D_SHARED] == 1):
+        return _rows_loglik_grad(
             theta, which, layout, base, dims, steps, rewards, logp_out, grad_out, k_size
         )
     hp = settings_from(theta, layout, base)
@@ -535,6 +564,91 @@ def _two_choice_loglik_grad(theta, which, layout, base, dims, steps, rewards, lo
     if logp_out.shape[0] == T:
         scores = np.empty(c)
         softplus_each(x, e_abs, scores)
+        _per_step_logp(steps, M, scores, logp_out)
+    return -total
+
+
+@njit(cache=True, nogil=True)
+def _rows_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_out, grad_out,
+                      k_size):
+    """:func:`myopic_loglik_grad_sized` when every softmax is one module's over ``A > 2`` actions.
+
+    The first pass stores each choice's row of offsets
+    ``x_b = (Q_b - Q_chosen) / tau`` and their sensitivities; the second
+    (:func:`modfit.kernels.choice_scores.softmax_rows_sum`) scores them. With
+    ``which`` empty it is the value alone.
+    """
+    hp = settings_from(theta, layout, base)
+    alpha, beta, itau = hp[HP_ALPHA], hp[HP_BETA], 1.0 / hp[HP_TAU]
+    units = unit_rows(which, layout, theta.shape[0])
+    d_alpha, d_beta, d_tau = units[HP_ALPHA], units[HP_BETA], units[HP_TAU]
+    credit, reset_each = dims[D_CREDIT], dims[D_RESET] == 1
+    fixed = credit == CREDIT_FIXED
+    A = dims[D_A]
+    T = steps.shape[0]
+    M = (steps.shape[1] - 1) // 2
+    K = len(k_size) if len(k_size) > 0 else which.shape[0]
+    n = dims[D_ROWS] * A
+    Q, R = np.empty(n), np.empty(n)
+    dQ, dR = np.empty((n, K)), np.empty((n, K))
+    d_delta = np.empty(K)
+    X, D = np.empty((T * M, A)), np.empty((T * M, A, K))
+    c = 0
+    for t in range(T):
+        if t == 0 or (reset_each and (steps[t, 0] & FIRST) != 0):
+            Q[:] = hp[HP_Q0]
+            R[:] = hp[HP_R0]
+            for e in range(n):
+                for k in range(K):
+                    dQ[e, k] = units[HP_Q0, k]
+                    dR[e, k] = units[HP_R0, k]
+        G = rewards[t, 0]
+        delta = G
+        if fixed:
+            for k in range(K):
+                d_delta[k] = 0.0
+            for i in range(M):
+                row = steps[t, 1 + i]
+                if row >= 0:
+                    e = row + steps[t, 1 + M + i]
+                    delta -= R[e]
+                    for k in range(K):
+                        d_delta[k] -= dR[e, k]
+        for i in range(M):
+            row = steps[t, 1 + i]
+            if row < 0:
+                continue
+            e = row + steps[t, 1 + M + i]
+            q_a = Q[e]
+            for b in range(A):
+                X[c, b] = (Q[row + b] - q_a) * itau
+                for k in range(K):
+                    D[c, b, k] = dQ[row + b, k] - dQ[e, k]
+            c += 1
+            # the credit and value updates and their sensitivities (at the old tables)
+            target = G if credit == CREDIT_NOISE else rewards[t, 1 + i]
+            err = delta if fixed else target - R[e]
+            r_new = R[e] + beta * err
+            q_err = r_new - Q[e]
+            for k in range(K):
+                if fixed:
+                    dr = dR[e, k] + d_beta[k] * delta + beta * d_delta[k]
+                else:
+                    dr = d_beta[k] * err + (1.0 - beta) * dR[e, k]
+                dR[e, k] = dr
+                dQ[e, k] += d_alpha[k] * q_err + alpha * (dr - dQ[e, k])
+            R[e] = r_new
+            Q[e] += alpha * q_err
+    X, D = X[:c], D[:c]
+    E, tops, S = np.empty_like(X), np.empty(c), np.empty(c)
+    total = softmax_rows_sum(X, E, tops, S)
+    if K > 0:
+        px = softmax_rows_moments(X, E, S, D, grad_out, k_size)
+        for k in range(K):
+            grad_out[k] = -(grad_out[k] - px * d_tau[k]) * itau
+    if logp_out.shape[0] == T:
+        scores = np.empty(c)
+        softmax_rows_each(tops, S, scores)
         _per_step_logp(steps, M, scores, logp_out)
     return -total
 

@@ -1,4 +1,4 @@
-"""Two-action softmax scores of every choice of a replay at once, and their gradient's weights.
+"""Softmax scores of every choice of a replay at once, and their gradient's weights.
 
 A learner's replay alternates a recurrence (values updated trial by trial) and
 a score (each choice's softmax log-probability). The score depends on the
@@ -11,6 +11,13 @@ choice here, in loops that the compiler turns into SIMD code:
 ``exp`` inside the recurrence costs more than its own time (every
 floating-point register is caller-saved), and this split took that cost out
 (see ``docs/speed.md``).
+
+Choices among ``A > 2`` actions, one module's each (the joint bimanual model),
+are scored the same way from a row of offsets per choice
+(:func:`softmax_rows_sum`): every action's ``x_b = (Q_b - Q_chosen) / tau``,
+the chosen one's 0, so ``log p = -log sum_b e^x_b``. While every offset is
+below ``X_SHIFT`` the sums are taken as they are; otherwise each row is
+shifted by its largest offset first, so that no term overflows.
 
 ``exp`` is computed in-line (:func:`exp_into`): ``e^y = 2^k e^r`` with
 ``k = round(y / ln 2)`` (the round-to-nearest of adding ``1.5 * 2^52``),
@@ -42,6 +49,10 @@ EXP_BIAS = 1023 << 52
 Y_MIN = -708.0
 #: Factors of one product before its log is taken (each factor is in [1, 2]).
 PRODUCT_BLOCK = 64
+#: Below this largest offset a row of offsets is scored unshifted.
+X_SHIFT = 30.0
+#: Row sums in one product before its log is taken (each sum is below ``A e^X_SHIFT``).
+ROW_BLOCK = 8
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -152,3 +163,97 @@ def softplus_each(x, e, out):
     for i in range(x.shape[0]):
         out[i] = 0.5 * (x[i] + abs(x[i])) + np.log1p(e[i])
 
+
+
+@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+def _largest(x):
+    """``max(x)``, NaN if any entry is NaN."""
+    top, nan = -np.inf, False
+    for i in range(x.shape[0]):
+        top = max(top, x[i])
+        nan |= x[i] != x[i]
+    return np.nan if nan else top
+
+
+@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+def _shift_rows(X, Y, tops):
+    """``tops[c] = max_b X[c, b]``, ``Y[c] = X[c] - tops[c]``."""
+    C, A = X.shape
+    for c in range(C):
+        top = X[c, 0]
+        for b in range(1, A):
+            top = max(top, X[c, b])
+        tops[c] = top
+        for b in range(A):
+            Y[c, b] = X[c, b] - top
+
+
+@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+def _log_row_sums(E, tops, S):
+    """``S[c] = sum_b E[c, b]``; return ``sum_c tops[c] + log S[c]``."""
+    C, A = E.shape
+    total = 0.0
+    for c in range(C):
+        total += tops[c]
+        s = 0.0
+        for b in range(A):
+            s += E[c, b]
+        S[c] = s
+    for start in range(0, C, ROW_BLOCK):
+        product = 1.0
+        for c in range(start, min(C, start + ROW_BLOCK)):
+            product *= S[c]
+        total += np.log(product)
+    return total
+
+
+@njit(cache=True, nogil=True)
+def softmax_rows_sum(X, E, tops, S):
+    """``sum_c log sum_b exp X[c, b]``: ``-sum log p`` of choices among ``A`` actions.
+
+    Row ``c`` of ``X`` (``C x A``) holds choice ``c``'s offsets
+    ``(U_b - U_chosen) / tau``, the chosen action's 0. ``E`` (``C x A``),
+    ``tops`` and ``S`` (``C``) are scratch; on return ``E[c] / S[c]`` are
+    choice ``c``'s probabilities and ``tops[c] + log S[c]`` its ``-log p``,
+    which :func:`softmax_rows_moments` and :func:`softmax_rows_each` reuse.
+    NaN if any offset is NaN.
+    """
+    top = _largest(X.reshape(X.size))
+    if top < X_SHIFT:
+        tops[:] = 0.0
+        exp_into(X.reshape(X.size), E.reshape(E.size))
+    else:
+        if top != top:
+            return np.nan
+        Y = np.empty_like(X)
+        _shift_rows(X, Y, tops)
+        exp_into(Y.reshape(Y.size), E.reshape(E.size))
+    return _log_row_sums(E, tops, S)
+
+
+@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+def softmax_rows_moments(X, E, S, D, g, k_size):
+    """``g[k] = sum_cb p_cb D[c, b, k]``; return ``sum_cb p_cb X[c, b]``, ``p = E[c] / S[c]``.
+
+    ``k_size``: as :func:`modfit.kernels.agent_myopic.myopic_loglik_grad_sized`.
+    """
+    C, A = X.shape
+    K = len(k_size) if len(k_size) > 0 else D.shape[2]
+    for k in range(K):
+        g[k] = 0.0
+    px = 0.0
+    for c in range(C):
+        inv = 1.0 / S[c]
+        for b in range(A):
+            p = E[c, b] * inv
+            px += p * X[c, b]
+            for k in range(K):
+                g[k] += p * D[c, b, k]
+    return px
+
+
+@njit(cache=True, nogil=True)
+def softmax_rows_each(tops, S, out):
+    """``out[c] = tops[c] + log S[c]``: choice ``c``'s ``-log p`` after :func:`softmax_rows_sum`."""
+    for c in range(S.shape[0]):
+        out[c] = tops[c] + np.log(S[c])

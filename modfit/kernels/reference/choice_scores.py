@@ -26,3 +26,25 @@ def logistic_moments(x: list[float], D: list[list[float]]) -> tuple[list[float],
     g = [math.fsum(p[i] * D[i][k] for i in range(len(x))) for k in range(K)]
     return g, math.fsum(pi * v for pi, v in zip(p, x, strict=True))
 
+
+
+def softmax_row_score(row: list[float]) -> float:
+    """``log sum_b e^x_b``: ``-log p`` of a choice whose offsets (the chosen one's 0) are given."""
+    top = max(row)
+    return top + math.log(math.fsum(math.exp(v - top) for v in row))
+
+
+def softmax_rows_moments(
+    rows: list[list[float]], D: list[list[list[float]]]
+) -> tuple[list[float], float]:
+    """``(sum_cb p_cb D[c][b], sum_cb p_cb x_cb)`` with ``p_cb = e^x_cb / sum_b e^x_cb``."""
+    K = len(D[0][0]) if D and D[0] else 0
+    g, px = [0.0] * K, []
+    for r, Dr in zip(rows, D, strict=True):
+        log_z = softmax_row_score(r)
+        for v, Dv in zip(r, Dr, strict=True):
+            p = math.exp(v - log_z)
+            px.append(p * v)
+            for k in range(K):
+                g[k] += p * Dv[k]
+    return g, math.fsum(px)
