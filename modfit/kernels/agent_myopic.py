@@ -71,6 +71,9 @@ from modfit.kernels.choice_scores import (
     softplus_sum,
 )
 
+#: The kernels' variants (:func:`myopic_variant`): every softmax one module's over two
+#: actions; one module's over the same A > 2 actions; anything else (the exp table).
+TWO_CHOICE, ROWS, TABLE = 0, 1, 2
 #: The most free parameters that get a gradient kernel compiled for their count.
 MAX_SIZED = 4
 #: Above this offset ``exp`` is not multiplied into the running product.
@@ -189,13 +192,42 @@ def _one_module_rows(dims, M, shared):
 
 
 @njit(cache=True, nogil=True)
+def myopic_variant(dims, n_modules):
+    """Which of the kernels below fits this data: ``TWO_CHOICE``, ``ROWS`` or ``TABLE``."""
+    shared = dims[D_SHARED] == 1
+    if _two_choice_modules(dims, n_modules, shared):
+        return TWO_CHOICE
+    if _one_module_rows(dims, n_modules, shared):
+        return ROWS
+    return TABLE
+
+
+@njit(cache=True, nogil=True)
 def myopic_loglik(theta, layout, base, dims, steps, rewards):
-    """Log-likelihood of a myopic learner's actions (see the module docstring)."""
-    if _two_choice_modules(dims, (steps.shape[1] - 1) // 2, dims[D_SHARED] == 1):
-        return _two_choice_loglik(theta, layout, base, dims, steps, rewards)
-    if _one_module_rows(dims, (steps.shape[1] - 1) // 2, dims[D_SHARED] == 1):
-        return _rows_loglik_grad(theta, np.empty(0, dtype=np.int64), layout, base, dims, steps,
-                                 rewards, np.empty(0), np.empty(0), ())
+    """Log-likelihood of a myopic learner's actions (see the module docstring).
+
+    It picks the kernel for the data on each call, so it compiles all three;
+    callers that know the variant (:func:`myopic_variant`) call
+    ``VALUE_KERNELS[variant]`` instead.
+    """
+    variant = myopic_variant(dims, (steps.shape[1] - 1) // 2)
+    if variant == TWO_CHOICE:
+        return two_choice_loglik(theta, layout, base, dims, steps, rewards)
+    if variant == ROWS:
+        return rows_loglik(theta, layout, base, dims, steps, rewards)
+    return table_loglik(theta, layout, base, dims, steps, rewards)
+
+
+@njit(cache=True, nogil=True)
+def rows_loglik(theta, layout, base, dims, steps, rewards):
+    """:func:`rows_loglik_grad`'s value alone."""
+    return rows_loglik_grad(theta, np.empty(0, dtype=np.int64), layout, base, dims, steps,
+                             rewards, np.empty(0), np.empty(0), ())
+
+
+@njit(cache=True, nogil=True)
+def table_loglik(theta, layout, base, dims, steps, rewards):
+    """:func:`myopic_loglik` for the other cases: the ``exp`` table (module docstring)."""
     hp = settings_from(theta, layout, base)
     alpha, beta, itau = hp[HP_ALPHA], hp[HP_BETA], 1.0 / hp[HP_TAU]
     credit, shared, reset_each = dims[D_CREDIT], dims[D_SHARED] == 1, dims[D_RESET] == 1
@@ -268,7 +300,7 @@ def myopic_loglik(theta, layout, base, dims, steps, rewards):
 
 
 @njit(cache=True, nogil=True)
-def _two_choice_loglik(theta, layout, base, dims, steps, rewards):
+def two_choice_loglik(theta, layout, base, dims, steps, rewards):
     """:func:`myopic_loglik` when every softmax is one module's over two actions.
 
     The recurrence runs first and stores each choice's offset
@@ -337,16 +369,22 @@ def myopic_loglik_grad_sized(theta, which, layout, base, dims, steps, rewards, l
     numba compiles one copy per length, in which the loops over the parameters
     have a known count and are unrolled (the gradient 20-25% faster). ``()``
     gives the copy that reads the count from ``which`` at run time. Callers
-    pass :func:`k_size_for`'s tuple.
+    pass :func:`k_size_for`'s tuple. Like :func:`myopic_loglik` it compiles
+    all three kernels; ``GRAD_KERNELS[variant]`` is the one for a variant.
     """
-    if _two_choice_modules(dims, (steps.shape[1] - 1) // 2, dims[D_SHARED] == 1):
-        return _two_choice_loglik_grad(
-            theta, which, layout, base, dims, steps, rewards, logp_out, grad_out, k_size
-        )
-    if _one_module_rows(dims, (steps.shape[1] - 1) // 2, dims[D_SHARED] == 1):
-        return _rows_loglik_grad(
-            theta, which, layout, base, dims, steps, rewards, logp_out, grad_out, k_size
-        )
+    args = (theta, which, layout, base, dims, steps, rewards, logp_out, grad_out, k_size)
+    variant = myopic_variant(dims, (steps.shape[1] - 1) // 2)
+    if variant == TWO_CHOICE:
+        return two_choice_loglik_grad(*args)
+    if variant == ROWS:
+        return rows_loglik_grad(*args)
+    return table_loglik_grad(*args)
+
+
+@njit(cache=True, nogil=True)
+def table_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_out, grad_out,
+                       k_size):
+    """:func:`myopic_loglik_grad_sized` for the other cases: the ``exp`` table."""
     hp = settings_from(theta, layout, base)
     alpha, beta, itau = hp[HP_ALPHA], hp[HP_BETA], 1.0 / hp[HP_TAU]
     units = unit_rows(which, layout, theta.shape[0])
@@ -488,11 +526,11 @@ def myopic_loglik_grad_sized(theta, which, layout, base, dims, steps, rewards, l
 
 
 @njit(cache=True, nogil=True)
-def _two_choice_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_out, grad_out,
+def two_choice_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_out, grad_out,
                             k_size):
     """:func:`myopic_loglik_grad_sized` when every softmax is one module's over two actions.
 
-    As :func:`_two_choice_loglik`, with each choice's ``d(Q_other - Q_chosen)``
+    As :func:`two_choice_loglik`, with each choice's ``d(Q_other - Q_chosen)``
     stored beside its offset; the score's derivative is then
     ``-sum p (dx - x dtau) / tau`` with ``p = sigmoid(x)``, in one pass.
     """
@@ -569,7 +607,7 @@ def _two_choice_loglik_grad(theta, which, layout, base, dims, steps, rewards, lo
 
 
 @njit(cache=True, nogil=True)
-def _rows_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_out, grad_out,
+def rows_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_out, grad_out,
                       k_size):
     """:func:`myopic_loglik_grad_sized` when every softmax is one module's over ``A > 2`` actions.
 
@@ -672,3 +710,8 @@ def myopic_loglik_batch(thetas, layout, base, dims, steps, rewards):
     for r in range(thetas.shape[0]):
         out[r] = myopic_loglik(thetas[r], layout, base, dims, steps, rewards)
     return out
+
+
+#: The value and value + gradient kernels of each variant, indexed by :func:`myopic_variant`.
+VALUE_KERNELS = (two_choice_loglik, rows_loglik, table_loglik)
+GRAD_KERNELS = (two_choice_loglik_grad, rows_loglik_grad, table_loglik_grad)

@@ -42,8 +42,8 @@ import math
 import numpy as np
 from numba import njit
 
+from modfit.kernels import agent_myopic
 from modfit.kernels.agent_grad import replay_loglik_grad
-from modfit.kernels.agent_myopic import k_size_for, myopic_loglik_grad_sized
 
 #: Which kernel the objective calls.
 KERNEL_MYOPIC, KERNEL_REPLAY = 0, 1
@@ -326,16 +326,34 @@ def _replay_kernel(theta, which, layout, base, dims, steps, rewards, logp_out, g
 
 
 # One compiled entry point per kernel: the generic code above is inlined into
-# each, so a first run compiles only the kernel it uses, and both are cached.
+# each, so a first run compiles only the kernel it uses, and all are cached.
 # ``k_size`` (see agent_myopic.k_size_for) gives one copy per number of free
 # parameters, compiled when first used.
 @njit(cache=True, nogil=True)
-def _starts_myopic(Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims, steps,
-                   rewards, prior, ftol, gtol, maxiter, Z_out, G_out, f_out, status_out,
-                   evals_out, iters_out, k_size):
-    _minimize_starts(myopic_loglik_grad_sized, Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which,
-                     layout, base, dims, steps, rewards, prior, ftol, gtol, maxiter, Z_out, G_out,
-                     f_out, status_out, evals_out, iters_out, k_size)
+def _starts_two_choice(Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims,
+                       steps, rewards, prior, ftol, gtol, maxiter, Z_out, G_out, f_out,
+                       status_out, evals_out, iters_out, k_size):
+    _minimize_starts(agent_myopic.two_choice_loglik_grad, Z0, kinds, t_lo, t_hi,
+                     z_lo, z_hi, theta, which, layout, base, dims, steps, rewards, prior, ftol,
+                     gtol, maxiter, Z_out, G_out, f_out, status_out, evals_out, iters_out, k_size)
+
+
+@njit(cache=True, nogil=True)
+def _starts_rows(Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims, steps,
+                 rewards, prior, ftol, gtol, maxiter, Z_out, G_out, f_out, status_out,
+                 evals_out, iters_out, k_size):
+    _minimize_starts(agent_myopic.rows_loglik_grad, Z0, kinds, t_lo, t_hi, z_lo,
+                     z_hi, theta, which, layout, base, dims, steps, rewards, prior, ftol, gtol,
+                     maxiter, Z_out, G_out, f_out, status_out, evals_out, iters_out, k_size)
+
+
+@njit(cache=True, nogil=True)
+def _starts_table(Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims, steps,
+                  rewards, prior, ftol, gtol, maxiter, Z_out, G_out, f_out, status_out,
+                  evals_out, iters_out, k_size):
+    _minimize_starts(agent_myopic.table_loglik_grad, Z0, kinds, t_lo, t_hi, z_lo,
+                     z_hi, theta, which, layout, base, dims, steps, rewards, prior, ftol, gtol,
+                     maxiter, Z_out, G_out, f_out, status_out, evals_out, iters_out, k_size)
 
 
 @njit(cache=True, nogil=True)
@@ -348,10 +366,25 @@ def _starts_replay(Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base
 
 
 @njit(cache=True, nogil=True)
-def _objective_myopic(z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
-                      prior, scratch, g_out, k_size):
-    return _objective(myopic_loglik_grad_sized, z, kinds, t_lo, t_hi, theta, which, layout, base,
-                      dims, steps, rewards, prior, scratch, g_out, k_size)
+def _objective_two_choice(z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps,
+                          rewards, prior, scratch, g_out, k_size):
+    return _objective(agent_myopic.two_choice_loglik_grad, z, kinds, t_lo, t_hi,
+                      theta, which, layout, base, dims, steps, rewards, prior, scratch, g_out,
+                      k_size)
+
+
+@njit(cache=True, nogil=True)
+def _objective_rows(z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
+                    prior, scratch, g_out, k_size):
+    return _objective(agent_myopic.rows_loglik_grad, z, kinds, t_lo, t_hi, theta,
+                      which, layout, base, dims, steps, rewards, prior, scratch, g_out, k_size)
+
+
+@njit(cache=True, nogil=True)
+def _objective_table(z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
+                     prior, scratch, g_out, k_size):
+    return _objective(agent_myopic.table_loglik_grad, z, kinds, t_lo, t_hi, theta,
+                      which, layout, base, dims, steps, rewards, prior, scratch, g_out, k_size)
 
 
 @njit(cache=True, nogil=True)
@@ -359,6 +392,11 @@ def _objective_replay(z, kinds, t_lo, t_hi, theta, which, layout, base, dims, st
                       prior, scratch, g_out, k_size):
     return _objective(_replay_kernel, z, kinds, t_lo, t_hi, theta, which, layout, base, dims,
                       steps, rewards, prior, scratch, g_out, k_size)
+
+
+#: The entry points of each myopic variant (agent_myopic.myopic_variant's order).
+_STARTS_MYOPIC = (_starts_two_choice, _starts_rows, _starts_table)
+_OBJECTIVES_MYOPIC = (_objective_two_choice, _objective_rows, _objective_table)
 
 
 def minimize_starts(code, Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims,
@@ -371,7 +409,7 @@ def minimize_starts(code, Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layou
     ``Z_out``/``G_out``, the objective, the status (``CONVERGED_GTOL`` ...),
     the evaluations and the iterations.
     """
-    run, k_size = _entry(code, _starts_myopic, _starts_replay, which)
+    run, k_size = _entry(code, _STARTS_MYOPIC, _starts_replay, which, dims, steps)
     run(Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims, steps, rewards,
         prior, ftol, gtol, maxiter, Z_out, G_out, f_out, status_out, evals_out, iters_out, k_size)
 
@@ -379,13 +417,14 @@ def minimize_starts(code, Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layou
 def objective(code, z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
               prior, scratch, g_out):
     """The objective the optimiser minimises, at one point (see ``_objective``)."""
-    run, k_size = _entry(code, _objective_myopic, _objective_replay, which)
+    run, k_size = _entry(code, _OBJECTIVES_MYOPIC, _objective_replay, which, dims, steps)
     return run(z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards, prior,
                scratch, g_out, k_size)
 
 
-def _entry(code, myopic, replay, which):
-    """The entry point for ``code`` and its ``k_size`` (the replay kernel has one copy)."""
+def _entry(code, myopic, replay, which, dims, steps):
+    """The entry point for ``code`` and the data, and its ``k_size`` (the replay kernel has one)."""
     if code == KERNEL_MYOPIC:
-        return myopic, k_size_for(len(which))
+        variant = agent_myopic.myopic_variant(dims, (steps.shape[1] - 1) // 2)
+        return myopic[variant], agent_myopic.k_size_for(len(which))
     return replay, ()

@@ -9,6 +9,7 @@ the likelihood, so the two cannot drift apart.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -115,6 +116,12 @@ class AgentData:
     @property
     def terminal(self) -> bool:
         return self.episode_end == "terminal"
+
+    @functools.cached_property
+    def myopic_variant(self) -> int:
+        """Which myopic kernel fits these data (see ``agent_myopic.myopic_variant``)."""
+        assert self.dims is not None and self.steps is not None
+        return int(agent_myopic.myopic_variant(self.dims, (self.steps.shape[1] - 1) // 2))
 
     @property
     def n_obs(self) -> int:
@@ -303,8 +310,7 @@ class AgentModel:
         exact = self.credit != "kalman"
         myopic_rule = self.credit in ("fixed", "noise", "oracle")
 
-        myopic_value = agent_myopic.myopic_loglik
-        myopic_grad = agent_myopic.myopic_loglik_grad_sized
+        myopic_values, myopic_grads = agent_myopic.VALUE_KERNELS, agent_myopic.GRAD_KERNELS
         k_sizes = [agent_myopic.k_size_for(k) for k in range(len(params) + 1)]
         replay_grad = agent_grad.replay_loglik_grad
         theta_cols = np.flatnonzero(hp_cols >= 0)
@@ -319,7 +325,8 @@ class AgentModel:
 
         def loglik(theta: np.ndarray, data: AgentData) -> float:
             if myopic_rule and theta[gamma_col] == 0.0:
-                return myopic_value(theta, layout, base, data.dims, data.steps, data.rewards)
+                return myopic_values[data.myopic_variant](theta, layout, base, data.dims,
+                                                          data.steps, data.rewards)
             if exact:
                 return agent_grad.replay_loglik_rows(
                     np.asarray(theta, dtype=np.float64)[None, :], layout, base, data.dims,
@@ -364,7 +371,7 @@ class AgentModel:
             grad = np.empty(which.shape[0])
             args = (theta, which, layout, base, data.dims, data.steps, data.rewards, no_logp, grad)
             if myopic_rule and theta.item(gamma_col) == 0.0:
-                ll = myopic_grad(*args, k_sizes[which.shape[0]])
+                ll = myopic_grads[data.myopic_variant](*args, k_sizes[which.shape[0]])
             else:
                 ll = replay_grad(*args)
             return ll, grad
