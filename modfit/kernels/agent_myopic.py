@@ -222,7 +222,7 @@ def myopic_loglik(theta, layout, base, dims, steps, rewards):
 def rows_loglik(theta, layout, base, dims, steps, rewards):
     """:func:`rows_loglik_grad`'s value alone."""
     return rows_loglik_grad(theta, np.empty(0, dtype=np.int64), layout, base, dims, steps,
-                             rewards, np.empty(0), np.empty(0), ())
+                            rewards, np.empty(0), np.empty(0), ())
 
 
 @njit(cache=True, nogil=True)
@@ -383,7 +383,7 @@ def myopic_loglik_grad_sized(theta, which, layout, base, dims, steps, rewards, l
 
 @njit(cache=True, nogil=True)
 def table_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_out, grad_out,
-                       k_size):
+                      k_size):
     """:func:`myopic_loglik_grad_sized` for the other cases: the ``exp`` table."""
     hp = settings_from(theta, layout, base)
     alpha, beta, itau = hp[HP_ALPHA], hp[HP_BETA], 1.0 / hp[HP_TAU]
@@ -525,9 +525,59 @@ def table_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_out
     return -(log_part + np.log(product))
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _reset_with_sensitivities(Q, R, dQ, dR, hp, units, K):
+    """Tables at their initial values, and their sensitivities to the free parameters."""
+    Q[:] = hp[HP_Q0]
+    R[:] = hp[HP_R0]
+    for e in range(Q.shape[0]):
+        for k in range(K):
+            dQ[e, k] = units[HP_Q0, k]
+            dR[e, k] = units[HP_R0, k]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _fixed_credit_error(steps, t, M, R, dR, G, d_delta, K):
+    """The fixed rule's ``delta = G - sum of the active rhat``, its sensitivities in ``d_delta``."""
+    delta = G
+    for k in range(K):
+        d_delta[k] = 0.0
+    for i in range(M):
+        row = steps[t, 1 + i]
+        if row >= 0:
+            e = row + steps[t, 1 + M + i]
+            delta -= R[e]
+            for k in range(K):
+                d_delta[k] -= dR[e, k]
+    return delta
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _learn_with_sensitivities(e, target, delta, fixed, alpha, beta, d_alpha, d_beta, d_delta, Q,
+                              R, dQ, dR, K):
+    """Credit then value update of the chosen entry ``e``, with the sensitivities, in one pass.
+
+    ``rhat += beta * err`` (``err = delta`` for the fixed rule, else
+    ``target - rhat``), then ``Q += alpha * (rhat - Q)``; the derivatives are
+    taken at the old tables.
+    """
+    err = delta if fixed else target - R[e]
+    r_new = R[e] + beta * err
+    q_err = r_new - Q[e]
+    for k in range(K):
+        if fixed:
+            dr = dR[e, k] + d_beta[k] * delta + beta * d_delta[k]
+        else:
+            dr = d_beta[k] * err + (1.0 - beta) * dR[e, k]
+        dR[e, k] = dr
+        dQ[e, k] += d_alpha[k] * q_err + alpha * (dr - dQ[e, k])
+    R[e] = r_new
+    Q[e] += alpha * q_err
+
+
 @njit(cache=True, nogil=True)
 def two_choice_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_out, grad_out,
-                            k_size):
+                           k_size):
     """:func:`myopic_loglik_grad_sized` when every softmax is one module's over two actions.
 
     As :func:`two_choice_loglik`, with each choice's ``d(Q_other - Q_chosen)``
@@ -551,24 +601,9 @@ def two_choice_loglik_grad(theta, which, layout, base, dims, steps, rewards, log
     c = 0
     for t in range(T):
         if t == 0 or (reset_each and (steps[t, 0] & FIRST) != 0):
-            Q[:] = hp[HP_Q0]
-            R[:] = hp[HP_R0]
-            for e in range(n):
-                for k in range(K):
-                    dQ[e, k] = units[HP_Q0, k]
-                    dR[e, k] = units[HP_R0, k]
+            _reset_with_sensitivities(Q, R, dQ, dR, hp, units, K)
         G = rewards[t, 0]
-        delta = G
-        if fixed:
-            for k in range(K):
-                d_delta[k] = 0.0
-            for i in range(M):
-                row = steps[t, 1 + i]
-                if row >= 0:
-                    e = row + steps[t, 1 + M + i]
-                    delta -= R[e]
-                    for k in range(K):
-                        d_delta[k] -= dR[e, k]
+        delta = _fixed_credit_error(steps, t, M, R, dR, G, d_delta, K) if fixed else G
         for i in range(M):
             row = steps[t, 1 + i]
             if row < 0:
@@ -576,22 +611,11 @@ def two_choice_loglik_grad(theta, which, layout, base, dims, steps, rewards, log
             a = steps[t, 1 + M + i]
             e, o = row + a, row + 1 - a
             x[c] = (Q[o] - Q[e]) * itau
-            # one pass over the parameters: the offset's derivative, then the
-            # credit and value updates' (d rhat and dQ at the old tables)
-            target = G if credit == CREDIT_NOISE else rewards[t, 1 + i]
-            err = delta if fixed else target - R[e]
-            r_new = R[e] + beta * err
-            q_err = r_new - Q[e]
             for k in range(K):
                 dx[c, k] = dQ[o, k] - dQ[e, k]
-                if fixed:
-                    dr = dR[e, k] + d_beta[k] * delta + beta * d_delta[k]
-                else:
-                    dr = d_beta[k] * err + (1.0 - beta) * dR[e, k]
-                dR[e, k] = dr
-                dQ[e, k] += d_alpha[k] * q_err + alpha * (dr - dQ[e, k])
-            R[e] = r_new
-            Q[e] += alpha * q_err
+            target = G if credit == CREDIT_NOISE else rewards[t, 1 + i]
+            _learn_with_sensitivities(e, target, delta, fixed, alpha, beta, d_alpha, d_beta,
+                                      d_delta, Q, R, dQ, dR, K)
             c += 1
     x, dx = x[:c], dx[:c]
     e_abs = np.empty(c)
@@ -608,7 +632,7 @@ def two_choice_loglik_grad(theta, which, layout, base, dims, steps, rewards, log
 
 @njit(cache=True, nogil=True)
 def rows_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_out, grad_out,
-                      k_size):
+                     k_size):
     """:func:`myopic_loglik_grad_sized` when every softmax is one module's over ``A > 2`` actions.
 
     The first pass stores each choice's row of offsets
@@ -634,24 +658,9 @@ def rows_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_out,
     c = 0
     for t in range(T):
         if t == 0 or (reset_each and (steps[t, 0] & FIRST) != 0):
-            Q[:] = hp[HP_Q0]
-            R[:] = hp[HP_R0]
-            for e in range(n):
-                for k in range(K):
-                    dQ[e, k] = units[HP_Q0, k]
-                    dR[e, k] = units[HP_R0, k]
+            _reset_with_sensitivities(Q, R, dQ, dR, hp, units, K)
         G = rewards[t, 0]
-        delta = G
-        if fixed:
-            for k in range(K):
-                d_delta[k] = 0.0
-            for i in range(M):
-                row = steps[t, 1 + i]
-                if row >= 0:
-                    e = row + steps[t, 1 + M + i]
-                    delta -= R[e]
-                    for k in range(K):
-                        d_delta[k] -= dR[e, k]
+        delta = _fixed_credit_error(steps, t, M, R, dR, G, d_delta, K) if fixed else G
         for i in range(M):
             row = steps[t, 1 + i]
             if row < 0:
@@ -663,20 +672,9 @@ def rows_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_out,
                 for k in range(K):
                     D[c, b, k] = dQ[row + b, k] - dQ[e, k]
             c += 1
-            # the credit and value updates and their sensitivities (at the old tables)
             target = G if credit == CREDIT_NOISE else rewards[t, 1 + i]
-            err = delta if fixed else target - R[e]
-            r_new = R[e] + beta * err
-            q_err = r_new - Q[e]
-            for k in range(K):
-                if fixed:
-                    dr = dR[e, k] + d_beta[k] * delta + beta * d_delta[k]
-                else:
-                    dr = d_beta[k] * err + (1.0 - beta) * dR[e, k]
-                dR[e, k] = dr
-                dQ[e, k] += d_alpha[k] * q_err + alpha * (dr - dQ[e, k])
-            R[e] = r_new
-            Q[e] += alpha * q_err
+            _learn_with_sensitivities(e, target, delta, fixed, alpha, beta, d_alpha, d_beta,
+                                      d_delta, Q, R, dQ, dR, K)
     X, D = X[:c], D[:c]
     E, tops, S = np.empty_like(X), np.empty(c), np.empty(c)
     total = softmax_rows_sum(X, E, tops, S)
