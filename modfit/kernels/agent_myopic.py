@@ -575,6 +575,16 @@ def _learn_with_sensitivities(e, target, delta, fixed, alpha, beta, d_alpha, d_b
     Q[e] += alpha * q_err
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _score_gradient(grad_out, px, d_tau, itau, K):
+    """``d log L = -sum p (dU - x dtau) / tau`` from the scores' moments.
+
+    On entry ``grad_out[k] = sum p dU_k``; ``px = sum p x``.
+    """
+    for k in range(K):
+        grad_out[k] = -(grad_out[k] - px * d_tau[k]) * itau
+
+
 @njit(cache=True, nogil=True)
 def two_choice_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_out, grad_out,
                            k_size):
@@ -620,9 +630,7 @@ def two_choice_loglik_grad(theta, which, layout, base, dims, steps, rewards, log
     x, dx = x[:c], dx[:c]
     e_abs = np.empty(c)
     total = softplus_sum(x, e_abs)
-    px = logistic_moments(x, e_abs, dx, grad_out)
-    for k in range(K):
-        grad_out[k] = -(grad_out[k] - px * d_tau[k]) * itau
+    _score_gradient(grad_out, logistic_moments(x, e_abs, dx, grad_out), d_tau, itau, K)
     if logp_out.shape[0] == T:
         scores = np.empty(c)
         softplus_each(x, e_abs, scores)
@@ -680,8 +688,7 @@ def rows_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_out,
     total = softmax_rows_sum(X, E, tops, S)
     if K > 0:
         px = softmax_rows_moments(X, E, S, D, grad_out, k_size)
-        for k in range(K):
-            grad_out[k] = -(grad_out[k] - px * d_tau[k]) * itau
+        _score_gradient(grad_out, px, d_tau, itau, K)
     if logp_out.shape[0] == T:
         scores = np.empty(c)
         softmax_rows_each(tops, S, scores)
