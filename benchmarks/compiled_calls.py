@@ -20,19 +20,18 @@ from modfit.kernels.learner_fit import KERNEL_MYOPIC
 
 
 @njit
-def _value_calls(n, theta, layout, base, dims, steps, rewards):
+def _value_calls(kernel, n, theta, layout, base, dims, steps, rewards):
     total = 0.0
     for _ in range(n):
-        total += agent_myopic.myopic_loglik(theta, layout, base, dims, steps, rewards)
+        total += kernel(theta, layout, base, dims, steps, rewards)
     return total
 
 
 @njit
-def _value_grad_calls(n, theta, which, layout, base, dims, steps, rewards, grad, k_size):
+def _value_grad_calls(kernel, n, theta, which, layout, base, dims, steps, rewards, grad, k_size):
     total, no_logp = 0.0, np.empty(0)
     for _ in range(n):
-        total += agent_myopic.myopic_loglik_grad_sized(theta, which, layout, base, dims, steps,
-                                                       rewards, no_logp, grad, k_size)
+        total += kernel(theta, which, layout, base, dims, steps, rewards, no_logp, grad, k_size)
     return total
 
 
@@ -45,7 +44,10 @@ def kernel_seconds(spec, theta, data, which, t_min: float, n: int = 200):
     if compiled is None or compiled.kernel(theta, which) != KERNEL_MYOPIC:
         return None
     arrays = compiled.arrays(data)
-    value = functools.partial(_value_calls, n, theta, *arrays)
-    grad = functools.partial(_value_grad_calls, n, theta, which, *arrays,
-                             np.empty(which.shape[0]), agent_myopic.k_size_for(len(which)))
+    variant = data.myopic_variant  # the kernel the optimiser's entry point for these data runs
+    value = functools.partial(_value_calls, agent_myopic.VALUE_KERNELS[variant], n, theta,
+                              *arrays)
+    grad = functools.partial(_value_grad_calls, agent_myopic.GRAD_KERNELS[variant], n, theta,
+                             which, *arrays, np.empty(which.shape[0]),
+                             agent_myopic.k_size_for(len(which)))
     return per_call(value, t_min) / n, per_call(grad, t_min) / n

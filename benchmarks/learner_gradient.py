@@ -47,14 +47,15 @@ def kernels_for(model, spec, data, theta, which):
     grad, no_logp = np.empty(which.shape[0]), np.empty(0)
     args = (layout, base, data.dims, data.steps, data.rewards)
     if myopic:
-        def value():
-            return agent_myopic.myopic_loglik(theta, *args)
-
+        value_kernel = agent_myopic.VALUE_KERNELS[data.myopic_variant]
+        grad_kernel = agent_myopic.GRAD_KERNELS[data.myopic_variant]
         k_size = agent_myopic.k_size_for(len(which))
 
+        def value():
+            return value_kernel(theta, *args)
+
         def value_grad():
-            return agent_myopic.myopic_loglik_grad_sized(theta, which, *args, no_logp, grad,
-                                                         k_size)
+            return grad_kernel(theta, which, *args, no_logp, grad, k_size)
     else:
         rows = theta[None, :]
 
