@@ -22,6 +22,7 @@ MODULE_SETS = {
     "bandit": ([ModuleSpec("choice", 1, 2)], True),
     "hands": ([ModuleSpec("left", 1, 2), ModuleSpec("right", 1, 2)], False),
     "joint": ([ModuleSpec("joint", 1, 4)], True),
+    "separate-three": ([ModuleSpec("a", 3, 3), ModuleSpec("b", 2, 3)], False),
     "shared-three": ([ModuleSpec("a", 3, 3), ModuleSpec("b", 2, 3), ModuleSpec("c", 2, 3)], True),
     "separate-mixed": ([ModuleSpec("a", 3, 2), ModuleSpec("b", 4, 3)], False),
 }
@@ -74,7 +75,8 @@ def test_myopic_kernels_equal_the_generic_kernel_and_the_reference(cfg, case, se
     ref = reference_loglik(cfg, *sizes, shared, d)
     tol = 1e-10 * max(1.0, abs(ref))
     assert abs(ll_gen - ref) <= tol and abs(ll_my - ref) <= tol and abs(value - ref) <= tol
-    assert value == ll_my
+    # the value kernel of A > 2 actions scores from a table of exps: equal to rounding
+    assert value == pytest.approx(ll_my, rel=1e-12, abs=1e-12)
     np.testing.assert_allclose(lp_my, lp_gen, atol=1e-10)
     np.testing.assert_allclose(g_my, g_gen, rtol=1e-9, atol=1e-9)
     _, g_ref = reference_loglik_grad(cfg, *sizes, shared, d, wrt)
@@ -133,3 +135,49 @@ def test_copies_compiled_for_the_parameter_count_equal_the_run_time_count(case):
         assert ll_sized == pytest.approx(ll_any, rel=1e-14)
         np.testing.assert_allclose(g_sized, g_any, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(lp_sized, lp_any, rtol=1e-14, atol=1e-14)
+
+
+@pytest.mark.parametrize("case", ["joint", "separate-three"])
+@pytest.mark.parametrize("tau", [1e-3, 0.02, 0.5, 3.0])
+def test_rows_value_from_the_table_of_exps_equals_the_offsets(case, tau):
+    """``rows_loglik`` scores from ``exp((Q - q0) / tau)``; past ``Y_RANGE`` it uses the offsets."""
+    modules, shared = MODULE_SETS[case]
+    d = random_log(np.random.default_rng(4), modules, shared, T=150)
+    cfg = AgentConfig(alpha=0.6, beta=0.5, tau=tau, gamma=0.0, credit="noise", q0=0.3, r0=0.0,
+                      reset_each_episode=True)
+    theta, dims, steps, rewards = packed(cfg, modules, shared, d)
+    assert agent_myopic.myopic_variant(dims, len(modules)) == agent_myopic.ROWS
+    table = agent_myopic.rows_loglik(theta, LAYOUT, theta, dims, steps, rewards)
+    offsets = agent_myopic.rows_loglik_grad(theta, np.empty(0, dtype=np.int64), LAYOUT, theta,
+                                            dims, steps, rewards, np.empty(0), np.empty(0), ())
+    assert np.isfinite(table)
+    assert table == pytest.approx(offsets, rel=1e-12)
+    generic = agent_grad.replay_loglik_grad(theta, np.empty(0, dtype=np.int64), LAYOUT, theta,
+                                            dims, steps, rewards, np.empty(0), np.empty(0))
+    assert table == pytest.approx(generic, rel=1e-12)
+    if tau >= 0.02:  # the plain reference's softmax underflows below
+        sizes = ([m.n_states for m in modules], [m.n_actions for m in modules])
+        assert table == pytest.approx(reference_loglik(cfg, *sizes, shared, d), rel=1e-10)
+
+
+def test_rows_value_hand_worked():
+    """One module, three actions, two choices: the first at equal values, the second after one update."""
+    modules, shared = [ModuleSpec("joint", 1, 3)], True
+    d = random_log(np.random.default_rng(5), modules, shared, T=2)
+    d.actions[:, 0] = [1, 1]
+    d.reward[:] = [1.0, 0.0]
+    d.module_rewards[:] = d.reward[:, None]
+    cfg = AgentConfig(alpha=0.5, beta=1.0, tau=0.5, gamma=0.0, credit="noise", q0=0.0, r0=0.0)
+    theta, dims, steps, rewards = packed(cfg, modules, shared, d)
+    # choice 1: log(1/3); then rhat = 1, Q_1 = 0.5; choice 2: exp(1) / (2 + exp(1))
+    expected = np.log(1 / 3) + np.log(np.e / (2 + np.e))
+    value = agent_myopic.rows_loglik(theta, LAYOUT, theta, dims, steps, rewards)
+    assert value == pytest.approx(expected, rel=1e-14)
+
+
+def test_rows_value_is_nan_for_a_nan_parameter():
+    modules, shared = MODULE_SETS["joint"]
+    d = random_log(np.random.default_rng(6), modules, shared, T=40)
+    theta, dims, steps, rewards = packed(AgentConfig(gamma=0.0), modules, shared, d)
+    theta[ORDER["alpha"]] = np.nan
+    assert np.isnan(agent_myopic.rows_loglik(theta, LAYOUT, theta, dims, steps, rewards))

@@ -20,9 +20,13 @@ values never depend on the choice probabilities.
   loops (:mod:`modfit.kernels.choice_scores`): ``log p = -softplus(x)`` and
   the gradient ``-sum p (dx - x dtau) / tau`` with ``p = sigmoid(x)``.
 - Every softmax one module's over the same ``A > 2`` actions (the joint
-  bimanual model): the same two passes, with a row of offsets
-  ``x_b = (Q_b - Q_chosen) / tau`` per choice, scored by
-  :func:`modfit.kernels.choice_scores.softmax_rows_sum`.
+  bimanual model): the gradient runs the same two passes, with a row of
+  offsets ``x_b = (Q_b - Q_chosen) / tau`` per choice, scored by
+  :func:`modfit.kernels.choice_scores.softmax_rows_sum`. The value alone
+  (:func:`rows_loglik`) needs one ``exp`` per choice, not ``A``: only the
+  chosen entry changes at a step, so the recurrence stores its new value,
+  the ``exp`` of all of them is taken at once, and a table of
+  ``exp((Q - q0) / tau)`` is replayed from those.
 - Otherwise (a softmax over summed modules, or modules with different
   numbers of actions) the softmax log-probability is ``-log sum_b exp(x_b)``
   with ``x_b = (U_b - U_a) / tau`` (``U`` the summed values, ``a`` the chosen
@@ -63,6 +67,7 @@ from modfit.kernels.agent_grad import (
     unit_rows,
 )
 from modfit.kernels.choice_scores import (
+    exp_into,
     logistic_moments,
     softmax_rows_each,
     softmax_rows_moments,
@@ -86,6 +91,10 @@ PRODUCT_MAX = 1e250
 E_RANGE = 300.0
 #: Below this the chosen action's table entry is not trusted (the shifted form is used).
 E_TINY = 1e-250
+#: :func:`rows_loglik` scores from a table of ``exp((Q - q0) / tau)`` while every
+#: ``|Q - q0| / tau`` is within this: a ratio is then at most ``A exp(2 Y_RANGE)``, and
+#: ``PRODUCT_MAX`` times that stays finite.
+Y_RANGE = 50.0
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -220,9 +229,112 @@ def myopic_loglik(theta, layout, base, dims, steps, rewards):
 
 @njit(cache=True, nogil=True)
 def rows_loglik(theta, layout, base, dims, steps, rewards):
-    """:func:`rows_loglik_grad`'s value alone."""
-    return rows_loglik_grad(theta, np.empty(0, dtype=np.int64), layout, base, dims, steps,
-                            rewards, np.empty(0), np.empty(0), ())
+    """:func:`rows_loglik_grad`'s value alone, with one ``exp`` per choice instead of ``A``.
+
+    Only the chosen entry of a table changes at a step, so the softmax is
+    scored from a table ``E = exp((Q - q0) / tau)`` (1 after a reset), in
+    three passes:
+
+    1. the recurrence alone, storing each chosen entry's new scaled value
+       ``y = (Q_e - q0) / tau``;
+    2. ``E_new = exp(y)`` for all of them at once (:func:`exp_into`);
+    3. the table replayed from those: choice ``c`` scores
+       ``-log p = log(sum_b E_b / E_a)``, before its entry is replaced.
+
+    While every ``|y| <= Y_RANGE`` no entry over- or underflows and the
+    running product of the ratios (each ``>= 1``) stays finite. Otherwise (a
+    very small ``tau``, or NaN) the value is :func:`rows_loglik_grad`'s.
+    """
+    hp = settings_from(theta, layout, base)
+    Y = _scaled_new_values(hp, dims, steps, rewards)
+    if Y.shape[0] == 0:
+        return rows_loglik_grad(theta, np.empty(0, dtype=np.int64), layout, base, dims, steps,
+                                rewards, np.empty(0), np.empty(0), ())
+    E_new = np.empty_like(Y)
+    exp_into(Y, E_new)
+    return -_table_log_ratios(E_new, dims, steps)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _scaled_new_values(hp, dims, steps, rewards):
+    """Pass 1 of :func:`rows_loglik`: ``(Q_e - q0) / tau`` after each choice; empty if out of range."""
+    alpha, beta, itau, q0 = hp[HP_ALPHA], hp[HP_BETA], 1.0 / hp[HP_TAU], hp[HP_Q0]
+    credit, reset_each = dims[D_CREDIT], dims[D_RESET] == 1
+    T = steps.shape[0]
+    M = (steps.shape[1] - 1) // 2
+    n = dims[D_ROWS] * dims[D_A]
+    Q, R = np.empty(n), np.empty(n)
+    Y = np.empty(T * M)
+    c = 0
+    in_range = True
+    for t in range(T):
+        if t == 0 or (reset_each and (steps[t, 0] & FIRST) != 0):
+            Q[:] = q0
+            R[:] = hp[HP_R0]
+        G = rewards[t, 0]
+        delta = G
+        if credit == CREDIT_FIXED:
+            for i in range(M):
+                row = steps[t, 1 + i]
+                if row >= 0:
+                    delta -= R[row + steps[t, 1 + M + i]]
+        for i in range(M):
+            row = steps[t, 1 + i]
+            if row < 0:
+                continue
+            e = row + steps[t, 1 + M + i]
+            if credit == CREDIT_FIXED:
+                R[e] += beta * delta
+            elif credit == CREDIT_NOISE:
+                R[e] += beta * (G - R[e])
+            else:
+                R[e] += beta * (rewards[t, 1 + i] - R[e])
+            Q[e] += alpha * (R[e] - Q[e])
+            y = (Q[e] - q0) * itau
+            Y[c] = y
+            c += 1
+            if not abs(y) <= Y_RANGE:
+                in_range = False
+    return Y[:c] if in_range else Y[:0]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _table_log_ratios(E_new, dims, steps):
+    """Pass 3 of :func:`rows_loglik`: ``sum_c log(sum_b E_b / E_a)`` over the replayed table."""
+    A, reset_each = dims[D_A], dims[D_RESET] == 1
+    T = steps.shape[0]
+    M = (steps.shape[1] - 1) // 2
+    E = np.empty(dims[D_ROWS] * A)
+    log_part, product = 0.0, 1.0
+    c = 0
+    for t in range(T):
+        if t == 0 or (reset_each and (steps[t, 0] & FIRST) != 0):
+            E[:] = 1.0
+        for i in range(M):
+            row = steps[t, 1 + i]
+            if row < 0:
+                continue
+            e = row + steps[t, 1 + M + i]
+            product *= _row_total(E, row, A) / E[e]
+            E[e] = E_new[c]
+            c += 1
+        if product > PRODUCT_MAX:
+            log_part += np.log(product)
+            product = 1.0
+    return log_part + np.log(product)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _row_total(E, row, A):
+    """``sum_b E[row + b]``, summed pairwise for three and four actions (a shorter dependency)."""
+    if A == 4:
+        return (E[row] + E[row + 1]) + (E[row + 2] + E[row + 3])
+    if A == 3:
+        return (E[row] + E[row + 1]) + E[row + 2]
+    s = 0.0
+    for b in range(A):
+        s += E[row + b]
+    return s
 
 
 @njit(cache=True, nogil=True)
