@@ -18,6 +18,12 @@ Prints
    ``--optimizer scipy`` in the same run;
 4. import times: ``modfit --help`` as a process, and importing the fit path.
 
+Sections 3 and 4 run child processes without ``PYTHONDONTWRITEBYTECODE``
+(:func:`child_env`): a user's modules are byte-compiled (``pip install``
+writes the ``.pyc`` files, an editable install writes them on first import),
+while a sandbox or CI that sets it would have every run compile modfit's
+modules from source (~0.13 s here).
+
 Run from the root of a checkout: ``python -m benchmarks.likelihood``
 (``--quick`` for fewer repetitions); that measures the checkout's modfit,
 whose path the first line prints. Every figure comes from this one run; the targets are
@@ -193,6 +199,12 @@ def evaluations_table(bandit_log) -> None:
 
 
 # -- 3. the whole process ---------------------------------------------------------------
+def child_env(**extra: str) -> dict[str, str]:
+    """This process's environment for a child, without ``PYTHONDONTWRITEBYTECODE`` (docstring)."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    return dict(env, **extra)
+
+
 def child_cpu() -> float:
     usage = resource.getrusage(resource.RUSAGE_CHILDREN)
     return usage.ru_utime + usage.ru_stime
@@ -208,7 +220,7 @@ def run_job(csv: Path, out: Path, env: dict, *extra: str) -> tuple[float, float]
 
 
 def process_table(csv: Path, tmp: Path, repeats: int) -> None:
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp / "numba-cache"))
+    env = child_env(NUMBA_CACHE_DIR=str(tmp / "numba-cache"))
     first, first_cpu = run_job(csv, tmp / "fits.csv", env)
     warm, scipy_runs = [], []
     for _ in range(repeats):  # interleaved, so that both see the same machine
@@ -219,6 +231,9 @@ def process_table(csv: Path, tmp: Path, repeats: int) -> None:
     scipy_median = statistics.median(w for w, _ in scipy_runs)
     print("\n3. whole process: python -m modfit fit data.csv --task bandit --columns ... "
           "--starts 5 (45 x 200)")
+    if "PYTHONDONTWRITEBYTECODE" in os.environ:
+        print("   (PYTHONDONTWRITEBYTECODE is set here; the runs go without it, so that modfit's "
+              "modules are byte-compiled as after an install)")
     print(f"   first run, empty numba cache: {first:6.2f} s wall, {first_cpu:6.2f} s CPU "
           f"(compiling: ~{first_cpu - cpu:.2f} s CPU)")
     print(f"   cached kernels, {repeats} runs:    median {median:6.2f} s wall, {cpu:6.2f} s CPU "
@@ -235,7 +250,7 @@ def wall(cmd: list[str], repeats: int) -> float:
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True)
+        subprocess.run(cmd, cwd=ROOT, env=child_env(), check=True, capture_output=True)
         times.append(time.perf_counter() - t0)
     return min(times)
 
@@ -244,7 +259,7 @@ def import_seconds(module: str, repeats: int) -> tuple[float, float]:
     """Best wall and CPU seconds of ``import module`` in a fresh interpreter."""
     code = ("import time; t, c = time.perf_counter(), time.process_time(); "
             f"import {module}; print(time.perf_counter() - t, time.process_time() - c)")
-    runs = [subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True,
+    runs = [subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=child_env(), check=True,
                            capture_output=True, text=True).stdout.split()
             for _ in range(repeats)]
     return min(float(w) for w, _ in runs), min(float(c) for _, c in runs)
@@ -259,7 +274,7 @@ def import_table(repeats: int) -> None:
              "with contextlib.redirect_stdout(io.StringIO()):\n"
              "    try:\n        main(['--help'])\n    except SystemExit:\n        pass\n"
              "print(' '.join(m for m in ('numba', 'scipy', 'pandas') if m in sys.modules))")
-    heavy = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, check=True,
+    heavy = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, env=child_env(), check=True,
                            capture_output=True, text=True).stdout.strip()
     print(f"\n4. imports (best of {repeats}; target <= 0.5 s)")
     print(f"   python -m modfit --help, whole process: {helps:.3f} s wall, {helps_cpu:.3f} s CPU "

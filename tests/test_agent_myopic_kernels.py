@@ -161,7 +161,7 @@ def test_rows_value_from_the_table_of_exps_equals_the_offsets(case, tau):
 
 
 def test_rows_value_hand_worked():
-    """One module, three actions, two choices: the first at equal values, the second after one update."""
+    """One module, three actions, two choices: at equal values, then after one update."""
     modules, shared = [ModuleSpec("joint", 1, 3)], True
     d = random_log(np.random.default_rng(5), modules, shared, T=2)
     d.actions[:, 0] = [1, 1]

@@ -257,7 +257,7 @@ def rows_loglik(theta, layout, base, dims, steps, rewards):
 
 @njit(cache=True, nogil=True, inline="always")
 def _scaled_new_values(hp, dims, steps, rewards):
-    """Pass 1 of :func:`rows_loglik`: ``(Q_e - q0) / tau`` after each choice; empty if out of range."""
+    """Pass 1 of :func:`rows_loglik`: each choice's new ``(Q_e - q0) / tau``; empty past Y_RANGE."""
     alpha, beta, itau, q0 = hp[HP_ALPHA], hp[HP_BETA], 1.0 / hp[HP_TAU], hp[HP_Q0]
     credit, reset_each = dims[D_CREDIT], dims[D_RESET] == 1
     T = steps.shape[0]
