@@ -21,6 +21,8 @@ LAYOUT = np.array([ORDER[n] for n in HP_ORDER], dtype=np.int64)
 MODULE_SETS = {
     "bandit": ([ModuleSpec("choice", 1, 2)], True),
     "hands": ([ModuleSpec("left", 1, 2), ModuleSpec("right", 1, 2)], False),
+    "three-two-choice": ([ModuleSpec("a", 2, 2), ModuleSpec("b", 1, 2), ModuleSpec("c", 3, 2)],
+                         False),
     "joint": ([ModuleSpec("joint", 1, 4)], True),
     "separate-three": ([ModuleSpec("a", 3, 3), ModuleSpec("b", 2, 3)], False),
     "shared-three": ([ModuleSpec("a", 3, 3), ModuleSpec("b", 2, 3), ModuleSpec("c", 2, 3)], True),
@@ -113,6 +115,15 @@ def test_nearly_impossible_choices_stay_finite(case):
     assert np.isfinite(value) and value < -1e4
     assert value == pytest.approx(ll_gen, rel=1e-12) and ll_my == value
     np.testing.assert_allclose(g_my, g_gen, rtol=1e-9)
+
+
+@pytest.mark.parametrize("case", ["three-two-choice", "separate-three"])
+def test_module_sets_take_their_variant(case):
+    modules, shared = MODULE_SETS[case]
+    d = random_log(np.random.default_rng(7), modules, shared, T=20)
+    _, dims, _, _ = packed(AgentConfig(gamma=0.0), modules, shared, d)
+    expected = {"three-two-choice": agent_myopic.TWO_CHOICE, "separate-three": agent_myopic.ROWS}
+    assert agent_myopic.myopic_variant(dims, len(modules)) == expected[case]
 
 
 @pytest.mark.parametrize("case", ["bandit", "hands", "joint", "separate-mixed"])

@@ -417,13 +417,26 @@ def two_choice_loglik(theta, layout, base, dims, steps, rewards):
 
     The recurrence runs first and stores each choice's offset
     ``x = (Q_other - Q_chosen) / tau``; :mod:`modfit.kernels.choice_scores` then
-    scores all choices at once (``log p = -softplus(x)``).
+    scores all choices at once (``log p = -softplus(x)``). One and two modules
+    (the bandit and the bimanual models) run copies compiled for that count,
+    whose loops over the modules are unrolled (~10% faster).
     """
+    M = (steps.shape[1] - 1) // 2
+    if M == 1:
+        return _two_choice_value(theta, layout, base, dims, steps, rewards, (0,))
+    if M == 2:
+        return _two_choice_value(theta, layout, base, dims, steps, rewards, (0, 0))
+    return _two_choice_value(theta, layout, base, dims, steps, rewards, ())
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _two_choice_value(theta, layout, base, dims, steps, rewards, m_size):
+    """:func:`two_choice_loglik` for ``len(m_size)`` modules (``()``: read from ``steps``)."""
     hp = settings_from(theta, layout, base)
     alpha, beta, itau = hp[HP_ALPHA], hp[HP_BETA], 1.0 / hp[HP_TAU]
     credit, reset_each = dims[D_CREDIT], dims[D_RESET] == 1
     T = steps.shape[0]
-    M = (steps.shape[1] - 1) // 2
+    M = len(m_size) if len(m_size) > 0 else (steps.shape[1] - 1) // 2
     Q, R = np.empty(dims[D_ROWS] * 2), np.empty(dims[D_ROWS] * 2)
     x = np.empty(T * M)
     c = 0
