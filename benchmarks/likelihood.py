@@ -279,13 +279,13 @@ def import_table(repeats: int) -> None:
     print(f"\n4. imports (best of {repeats}; target <= 0.5 s)")
     print(f"   python -m modfit --help, whole process: {helps:.3f} s wall, {helps_cpu:.3f} s CPU "
           f"(bare interpreter {bare:.3f} s); loads {heavy or 'no numba, scipy or pandas'}")
-    print(f"   {'import':32s} {'wall s':>7s} {'CPU s':>7s}")
+    print(f"   {'import':39s} {'wall s':>7s} {'CPU s':>7s}")
     for module in ("numpy", "scipy.optimize", "pandas", "numba", "modfit.fitting.optimize",
-                   "modfit.fit"):
+                   "modfit.fit", "modfit.fit, modfit.models.agent_models"):
         w, c = import_seconds(module, repeats)
-        print(f"   {module:32s} {w:7.3f} {c:7.3f}")
-    print("   (modfit.fit loads pandas; numba comes with the model registry, scipy.optimize only "
-          "for fits the compiled optimiser does not run)")
+        print(f"   {module:39s} {w:7.3f} {c:7.3f}")
+    print("   (modfit.fit loads pandas; numba comes with the learner models, which a fit loads "
+          "first; scipy.optimize only for fits the compiled optimiser does not run)")
 
 
 def machine_seconds() -> float:
