@@ -192,3 +192,22 @@ def test_rows_value_is_nan_for_a_nan_parameter():
     theta, dims, steps, rewards = packed(AgentConfig(gamma=0.0), modules, shared, d)
     theta[ORDER["alpha"]] = np.nan
     assert np.isnan(agent_myopic.rows_loglik(theta, LAYOUT, theta, dims, steps, rewards))
+
+
+def test_rows_value_of_choices_near_the_table_range_stays_finite():
+    """Two modules' choices of probability ~e^-90 a step: the product is folded per choice."""
+    modules, shared = [ModuleSpec("a", 1, 3), ModuleSpec("b", 1, 3)], False
+    d = random_log(np.random.default_rng(8), modules, shared, T=60, episode_len=1000)
+    d.active[:] = True
+    d.states[:] = 0
+    d.actions[:10] = 0
+    d.actions[10:] = 1
+    d.module_rewards[:10] = 45.0
+    d.module_rewards[10:] = -45.0
+    cfg = AgentConfig(alpha=1.0, beta=1.0, tau=1.0, gamma=0.0, credit="oracle", q0=0.0, r0=0.0)
+    theta, dims, steps, rewards = packed(cfg, modules, shared, d)
+    table = agent_myopic.rows_loglik(theta, LAYOUT, theta, dims, steps, rewards)
+    offsets = agent_myopic.rows_loglik_grad(theta, np.empty(0, dtype=np.int64), LAYOUT, theta,
+                                            dims, steps, rewards, np.empty(0), np.empty(0), ())
+    assert np.isfinite(table) and table < -8000
+    assert table == pytest.approx(offsets, rel=1e-12)

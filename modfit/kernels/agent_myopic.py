@@ -318,9 +318,9 @@ def _table_log_ratios(E_new, dims, steps):
             product *= _row_total(E, row, A) / E[e]
             E[e] = E_new[c]
             c += 1
-        if product > PRODUCT_MAX:
-            log_part += np.log(product)
-            product = 1.0
+            if product > PRODUCT_MAX:
+                log_part += np.log(product)
+                product = 1.0
     return log_part + np.log(product)
 
 
