@@ -55,7 +55,8 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", help="FITS.csv (required unless --list-models)")
     p.add_argument("--force", action="store_true", help="replace an existing --out")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar, and no notice while kernels compile")
     p.set_defaults(func=run)
 
 

@@ -11,6 +11,7 @@ printed as one line naming the command's input files (status 1); ``--debug``
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import sys
 import traceback
@@ -79,6 +80,20 @@ def _unexpected(args: argparse.Namespace, exc: BaseException) -> str:
     )
 
 
+#: Sub-commands that run numba kernels, whose first run compiles them.
+COMPILING = frozenset({"simulate", "fit", "predict", "recover", "reproduce"})
+
+
+def _compile_notice(args: argparse.Namespace) -> contextlib.AbstractContextManager:
+    """The notice of :mod:`modfit.cli.compile_notice`: on a terminal, unless --no-progress."""
+    if (args.command not in COMPILING or getattr(args, "no_progress", False)
+            or not sys.stderr.isatty()):
+        return contextlib.nullcontext()
+    from modfit.cli.compile_notice import compile_notice  # imports numba
+
+    return compile_notice(args.command)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -92,7 +107,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     debug = bool(getattr(args, "debug", False))
     try:
-        return int(args.func(args) or 0)
+        with _compile_notice(args):
+            return int(args.func(args) or 0)
     except UserError as exc:
         if debug:
             traceback.print_exc()

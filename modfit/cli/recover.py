@@ -51,7 +51,8 @@ def register(subparsers) -> None:
                    help="address of a running Dask scheduler (with --executor dask)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--out", required=True, help="study folder (created; resumed if it exists)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar, and no notice while kernels compile")
     p.set_defaults(func=run)
 
 

@@ -32,7 +32,8 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
     p.add_argument("--out", required=True, help="FILE.csv or FILE.mcap")
     p.add_argument("--force", action="store_true", help="replace an existing --out")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar, and no notice while kernels compile")
     p.set_defaults(func=run)
 
 
