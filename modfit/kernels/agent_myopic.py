@@ -98,6 +98,33 @@ Y_RANGE = 50.0
 
 
 @njit(cache=True, nogil=True, inline="always")
+def _credit_error(steps, t, M, R, G):
+    """The fixed rule's ``delta = G - sum of the active modules' rhat`` at step ``t``."""
+    delta = G
+    for i in range(M):
+        row = steps[t, 1 + i]
+        if row >= 0:
+            delta -= R[row + steps[t, 1 + M + i]]
+    return delta
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _learn(e, credit, G, own_reward, delta, alpha, beta, Q, R):
+    """The chosen entry ``e``'s credit and value updates.
+
+    ``rhat += beta * err``, then ``Q += alpha * (rhat - Q)``; ``err`` is ``delta``
+    (fixed rule), ``G - rhat`` (noise) or ``own_reward - rhat`` (oracle).
+    """
+    if credit == CREDIT_FIXED:
+        R[e] += beta * delta
+    elif credit == CREDIT_NOISE:
+        R[e] += beta * (G - R[e])
+    else:
+        R[e] += beta * (own_reward - R[e])
+    Q[e] += alpha * (R[e] - Q[e])
+
+
+@njit(cache=True, nogil=True, inline="always")
 def _offsets(Q, steps, t, lo, hi, M, a, nA, itau, x):
     """``x[b] = (U_b - U_a) / tau`` over modules ``lo..hi-1``; return ``max_b x[b]``."""
     for b in range(nA):
@@ -272,24 +299,13 @@ def _scaled_new_values(hp, dims, steps, rewards):
             Q[:] = q0
             R[:] = hp[HP_R0]
         G = rewards[t, 0]
-        delta = G
-        if credit == CREDIT_FIXED:
-            for i in range(M):
-                row = steps[t, 1 + i]
-                if row >= 0:
-                    delta -= R[row + steps[t, 1 + M + i]]
+        delta = _credit_error(steps, t, M, R, G) if credit == CREDIT_FIXED else G
         for i in range(M):
             row = steps[t, 1 + i]
             if row < 0:
                 continue
             e = row + steps[t, 1 + M + i]
-            if credit == CREDIT_FIXED:
-                R[e] += beta * delta
-            elif credit == CREDIT_NOISE:
-                R[e] += beta * (G - R[e])
-            else:
-                R[e] += beta * (rewards[t, 1 + i] - R[e])
-            Q[e] += alpha * (R[e] - Q[e])
+            _learn(e, credit, G, rewards[t, 1 + i], delta, alpha, beta, Q, R)
             y = (Q[e] - q0) * itau
             Y[c] = y
             c += 1
@@ -388,24 +404,13 @@ def table_loglik(theta, layout, base, dims, steps, rewards):
             if shared:
                 break
         G = rewards[t, 0]
-        delta = G
-        if credit == CREDIT_FIXED:
-            for i in range(M):
-                row = steps[t, 1 + i]
-                if row >= 0:
-                    delta -= R[row + steps[t, 1 + M + i]]
+        delta = _credit_error(steps, t, M, R, G) if credit == CREDIT_FIXED else G
         for i in range(M):
             row = steps[t, 1 + i]
             if row < 0:
                 continue
             e = row + steps[t, 1 + M + i]
-            if credit == CREDIT_FIXED:
-                R[e] += beta * delta
-            elif credit == CREDIT_NOISE:
-                R[e] += beta * (G - R[e])
-            else:
-                R[e] += beta * (rewards[t, 1 + i] - R[e])
-            Q[e] += alpha * (R[e] - Q[e])
+            _learn(e, credit, G, rewards[t, 1 + i], delta, alpha, beta, Q, R)
             if tables:
                 _refresh(E, c_row, stale, Q, row, e, itau)
     return -(log_part + np.log(product))
@@ -445,12 +450,7 @@ def _two_choice_value(theta, layout, base, dims, steps, rewards, m_size):
             Q[:] = hp[HP_Q0]
             R[:] = hp[HP_R0]
         G = rewards[t, 0]
-        delta = G
-        if credit == CREDIT_FIXED:
-            for i in range(M):
-                row = steps[t, 1 + i]
-                if row >= 0:
-                    delta -= R[row + steps[t, 1 + M + i]]
+        delta = _credit_error(steps, t, M, R, G) if credit == CREDIT_FIXED else G
         for i in range(M):
             row = steps[t, 1 + i]
             if row < 0:
@@ -459,13 +459,7 @@ def _two_choice_value(theta, layout, base, dims, steps, rewards, m_size):
             e = row + a
             x[c] = (Q[row + 1 - a] - Q[e]) * itau
             c += 1
-            if credit == CREDIT_FIXED:
-                R[e] += beta * delta
-            elif credit == CREDIT_NOISE:
-                R[e] += beta * (G - R[e])
-            else:
-                R[e] += beta * (rewards[t, 1 + i] - R[e])
-            Q[e] += alpha * (R[e] - Q[e])
+            _learn(e, credit, G, rewards[t, 1 + i], delta, alpha, beta, Q, R)
     return -softplus_sum(x[:c], np.empty(c))
 
 
