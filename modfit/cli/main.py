@@ -80,8 +80,9 @@ def _unexpected(args: argparse.Namespace, exc: BaseException) -> str:
     )
 
 
-#: Sub-commands that run numba kernels, whose first run compiles them.
-COMPILING = frozenset({"simulate", "fit", "predict", "recover", "reproduce"})
+#: Sub-commands that run numba kernels in this process, whose first run compiles them
+#: (``reproduce`` runs its analyses in a child process, which this could not hear).
+COMPILING = frozenset({"simulate", "fit", "predict", "recover"})
 
 
 def _compile_notice(args: argparse.Namespace) -> contextlib.AbstractContextManager:

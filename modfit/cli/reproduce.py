@@ -39,8 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--quick", action="store_true", help="small runs (seconds, for tests)")
     p.add_argument("--all", action="store_true", help="every figure, one subfolder each")
     p.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
-    p.add_argument("--no-progress", action="store_true",
-                   help="no progress bar, and no notice while kernels compile")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
