@@ -248,3 +248,59 @@ def test_csv_write_read_identical(tmp_path):
     write_csv_log(log, tmp_path / "a.csv")
     back = read_csv_log(tmp_path / "a.csv")
     assert back.equals(log)
+
+
+def _as_columns(df: pd.DataFrame) -> dict[str, np.ndarray]:
+    """The frame as a reader would hand it over: text as objects, None where empty."""
+    return {c: df[c].to_numpy(dtype=object, na_value=None) if df[c].dtype.kind not in "if"
+            else df[c].to_numpy() for c in df.columns}
+
+
+def test_columns_and_frame_give_the_same_log():
+    df = big_log(2000)
+    from_frame = BehaviourLog(df, SHARED)
+    from_columns = BehaviourLog(_as_columns(df), SHARED)
+    assert from_columns.equals(from_frame)
+    assert len(from_columns) == 2000 and from_columns.subjects == from_frame.subjects
+    a, b = from_columns.subset(["s3", "s1"]), from_frame.subset(["s3", "s1"])
+    assert a.equals(b) and a.subjects == ["s3", "s1"]
+    for s in a.subjects:
+        ra, rb = a.replay_data(s), b.replay_data(s)
+        for field in ("episode", "active", "states", "actions", "reward"):
+            np.testing.assert_array_equal(getattr(ra, field), getattr(rb, field))
+    assert str(a.steps["state_pred"].dtype) == "Int64"
+    assert list(a.steps.columns) == list(df.columns)
+
+
+@pytest.mark.parametrize(
+    ("column", "cell", "words"),
+    [
+        ("action", "1_0", "expected an integer, found '1_0'"),
+        ("action", "2.5", "expected an integer, found '2.5'"),
+        ("action", "1e30", "expected an integer in 0..2"),
+        ("action", "7", "expected an integer in 0..2"),
+        ("reward", "nan", "expected a finite number, found 'nan'"),
+        ("reward", "inf", "expected a finite number, found inf"),
+        ("reward", "one", "expected a finite number, found 'one'"),
+        ("subject", "", "expected a non-empty value"),
+    ],
+)
+def test_text_cells_are_read_as_numbers_or_refused(column, cell, words):
+    df = big_log(400)
+    cols = _as_columns(df)
+    cols = {k: v.astype(object) for k, v in cols.items()}
+    cols[column][17] = cell
+    with pytest.raises(LogFormatError) as info:
+        BehaviourLog(cols, SHARED)
+    assert info.value.row == 17 and info.value.field == column, str(info.value)
+    assert words in str(info.value)
+
+
+def test_text_cells_that_are_numbers_are_accepted():
+    df = big_log(400)
+    cols = _as_columns(df)
+    cols["action"] = np.array([f" {v} " if i % 2 else f"{v}.0" for i, v in enumerate(
+        df["action"])], dtype=object)
+    cols["reward"] = np.array([repr(v) for v in df["reward"]], dtype=object)
+    log = BehaviourLog(cols, SHARED)
+    assert log.equals(BehaviourLog(df, SHARED))

@@ -21,8 +21,9 @@ import pandas as pd
 from modfit.errors import LogFormatError
 from modfit.formats.atomic import atomic_write
 from modfit.formats.csv_table import parse_table, read_text
+from modfit.formats.frames import STR_DTYPE
 from modfit.formats.log import BehaviourLog, LogMeta
-from modfit.formats.validate import STR_DTYPE, is_info
+from modfit.formats.validate import is_info
 
 MAGIC = "# modfit-log"
 VERSION = 1

@@ -16,12 +16,14 @@ from __future__ import annotations
 import csv
 import io
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from modfit.errors import LogFormatError
-from modfit.formats.meta import STR_DTYPE
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 BOM = "\ufeff"
 
@@ -32,17 +34,30 @@ class CsvTable:
 
     Attributes
     ----------
-    frame : pandas.DataFrame
-        One string column per header name, NaN where a cell is empty.
+    cells : dict of numpy.ndarray
+        Header name -> object array of the column's cells as str, None where
+        a cell is empty.
     lines : numpy.ndarray
         int64 ``[n_rows]``: the file line on which each row starts (1-based).
     header_line : int
         The file line of the header.
     """
 
-    frame: pd.DataFrame
+    cells: dict[str, np.ndarray]
     lines: np.ndarray
     header_line: int
+
+    @property
+    def frame(self) -> pd.DataFrame:
+        """The cells as a DataFrame of string columns, NaN where a cell is empty."""
+        import pandas as pd
+
+        from modfit.formats.frames import STR_DTYPE
+
+        return pd.DataFrame(
+            {name: pd.Series(v, dtype=object).astype(STR_DTYPE) for name, v in self.cells.items()},
+            index=pd.RangeIndex(len(self.lines)),
+        )
 
 
 def read_text(path: str) -> str:
@@ -134,11 +149,8 @@ def parse_table(text: str, path: str, *, first_line: int = 1, what: str = "CSV t
             row=header_line,
         )
     columns = list(zip(*rows, strict=True))
-    frame = pd.DataFrame(
-        {name: _text_column(cells) for name, cells in zip(header, columns, strict=True)},
-        index=pd.RangeIndex(len(rows)),
-    )
-    return CsvTable(frame, np.asarray(starts, dtype=np.int64), header_line)
+    cells = {name: _text_column(col) for name, col in zip(header, columns, strict=True)}
+    return CsvTable(cells, np.asarray(starts, dtype=np.int64), header_line)
 
 
 def read_table(path: str, *, what: str = "CSV table") -> CsvTable:
@@ -168,6 +180,7 @@ def _check_header(header: list[str], path: str, line: int) -> None:
             )
 
 
-def _text_column(cells: tuple[str, ...]) -> pd.Series:
-    s = pd.Series(cells, dtype=object)
-    return s.where(s != "", None).astype(STR_DTYPE)
+def _text_column(cells: tuple[str, ...]) -> np.ndarray:
+    out = np.array(cells, dtype=object)
+    out[out == ""] = None
+    return out

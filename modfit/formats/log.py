@@ -3,21 +3,26 @@
 Schema: ``docs/log-format.md``. A :class:`BehaviourLog` is always valid: it
 is checked (``modfit.formats.validate``) when built, and its columns carry
 canonical dtypes, so two logs with the same content compare equal however
-they were read.
+they were read. The checked steps are held as numpy columns; the DataFrame
+``steps`` is built from them the first time it is asked for, so that
+reading and fitting a log never import pandas.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from modfit.agent.spec import ReplayData
 from modfit.errors import UserError
 from modfit.formats.meta import SCHEMA_VERSION, LogMeta
-from modfit.formats.validate import validate_steps
+from modfit.formats.validate import canonical_columns, check_names, factorize, validate_columns
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = ["SCHEMA_VERSION", "BehaviourLog", "LogMeta"]
 
@@ -27,15 +32,17 @@ class BehaviourLog:
 
     Parameters
     ----------
-    steps : pandas.DataFrame
-        One row per step, columns as in ``docs/log-format.md``.
+    steps : pandas.DataFrame or mapping of arrays
+        One row per step, columns as in ``docs/log-format.md``; or the
+        same as column name -> numpy array (as the readers build it, see
+        :func:`modfit.formats.validate.validate_columns`).
     meta : LogMeta
         Task, modules and provenance.
     path : str, default "<memory>"
         Where the log came from; named in errors.
     validate : bool, default True
         Check the steps and give the columns their canonical dtypes. Only
-        pass False for a frame that already came out of a BehaviourLog.
+        pass False for steps that already came out of a BehaviourLog.
 
     Raises
     ------
@@ -53,7 +60,7 @@ class BehaviourLog:
 
     def __init__(
         self,
-        steps: pd.DataFrame,
+        steps: pd.DataFrame | Mapping[str, Any],
         meta: LogMeta,
         *,
         path: str = "<memory>",
@@ -67,29 +74,76 @@ class BehaviourLog:
             raise TypeError(f"BehaviourLog: meta must be a LogMeta, got {type(meta).__name__}")
         self.meta = meta
         self.path = str(path)
+        self._steps: pd.DataFrame | None = None
+        self._columns: dict[str, Any] | None = None
+        if isinstance(steps, Mapping):
+            columns = dict(steps)
+        else:
+            import pandas as pd
+
+            if not isinstance(steps, pd.DataFrame):
+                raise TypeError(
+                    "steps must be a pandas DataFrame or a mapping of column name -> array, "
+                    f"got {type(steps).__name__}"
+                )
+            if not validate:
+                self._steps = steps
+            else:
+                from modfit.formats.frames import columns_from_frame
+
+                check_names([str(c) for c in steps.columns], meta, path=self.path,
+                            header_row=_header_row)
+                columns = columns_from_frame(steps)
         if validate:
-            steps = validate_steps(
-                steps,
-                meta,
-                path=self.path,
-                row_offset=_row_offset,
-                row_lines=_row_lines,
-                unit=_unit,
-                header_row=_header_row,
+            self._columns = validate_columns(
+                columns, meta, path=self.path, row_offset=_row_offset, row_lines=_row_lines,
+                unit=_unit, header_row=_header_row,
             )
-        self.steps = steps
+        elif self._steps is None:
+            self._columns = columns
         self._arrays: dict[str, np.ndarray] | None = None
         self._ranges: dict[str, tuple[int, int]] | None = None
+
+    # ------------------------------------------------------------------ columns
+    @property
+    def steps(self) -> pd.DataFrame:
+        """The steps as a DataFrame (built on first use)."""
+        if self._steps is None:
+            from modfit.formats.frames import frame_from_columns
+
+            assert self._columns is not None
+            self._steps = frame_from_columns(self._columns, self._canonical())
+        return self._steps
+
+    def _canonical(self) -> dict:
+        return {c.name: c for c in canonical_columns(self.meta)}
+
+    def _cols(self) -> dict[str, Any]:
+        if self._columns is None:
+            from modfit.formats.frames import columns_from_canonical_frame
+
+            assert self._steps is not None
+            self._columns = columns_from_canonical_frame(self._steps, self._canonical())
+        return self._columns
+
+    @property
+    def column_names(self) -> list[str]:
+        """The names of the step table's columns, in order."""
+        if self._steps is not None:
+            return [str(c) for c in self._steps.columns]
+        return list(self._cols())
 
     # ------------------------------------------------------------------ basics
     def __repr__(self) -> str:
         return (
             f"BehaviourLog(task={self.meta.task!r}, subjects={len(self.subjects)}, "
-            f"steps={len(self.steps)}, path={self.path!r})"
+            f"steps={len(self)}, path={self.path!r})"
         )
 
     def __len__(self) -> int:
-        return len(self.steps)
+        if self._steps is not None:
+            return len(self._steps)
+        return len(self._cols()["subject"])
 
     @property
     def module_names(self) -> tuple[str, ...]:
@@ -103,7 +157,7 @@ class BehaviourLog:
 
     def _subject_ranges(self) -> dict[str, tuple[int, int]]:
         if self._ranges is None:
-            subj = self.steps["subject"].to_numpy(dtype=object)
+            subj = self._cols()["subject"]
             if len(subj) == 0:
                 self._ranges = {}
             else:
@@ -117,10 +171,10 @@ class BehaviourLog:
     # ------------------------------------------------------------------ arrays
     def _all_arrays(self) -> dict[str, np.ndarray]:
         if self._arrays is None:
-            df = self.steps
+            cols = self._cols()
             names = self.module_names
-            n, m = len(df), len(names)
-            codes, uniques = pd.factorize(df["active"])
+            n, m = len(self), len(names)
+            codes, uniques = factorize(cols["active"])
             table = np.zeros((len(uniques), m), dtype=bool)
             index = {name: j for j, name in enumerate(names)}
             for u, text in enumerate(uniques):
@@ -131,21 +185,19 @@ class BehaviourLog:
             actions = np.full((n, m), -1, dtype=np.int64)
             module_rewards = np.full((n, m), np.nan, dtype=np.float64)
             for j, name in enumerate(names):
-                states[:, j] = df[f"state_{name}"].to_numpy(dtype=np.int64, na_value=-1)
+                states[:, j] = cols[f"state_{name}"]
                 if not self.meta.shared_actions:
-                    actions[:, j] = df[f"action_{name}"].to_numpy(dtype=np.int64, na_value=-1)
-                col = f"reward_{name}"
-                if col in df.columns:
-                    module_rewards[:, j] = df[col].to_numpy(dtype=np.float64, na_value=np.nan)
+                    actions[:, j] = cols[f"action_{name}"]
+                if f"reward_{name}" in cols:
+                    module_rewards[:, j] = cols[f"reward_{name}"]
             if self.meta.shared_actions:
-                shared = df["action"].to_numpy(dtype=np.int64)
-                actions = np.where(active, shared[:, None], -1)
+                actions = np.where(active, cols["action"][:, None], -1)
             self._arrays = {
-                "episode": df["episode"].to_numpy(dtype=np.int64),
+                "episode": np.asarray(cols["episode"], dtype=np.int64),
                 "active": active,
                 "states": states,
                 "actions": actions,
-                "reward": df["reward"].to_numpy(dtype=np.float64),
+                "reward": np.asarray(cols["reward"], dtype=np.float64),
                 "module_rewards": module_rewards,
             }
         return self._arrays
@@ -200,11 +252,11 @@ class BehaviourLog:
         idx = np.concatenate(
             [np.arange(*ranges[s]) for s in chosen] or [np.zeros(0, dtype=np.int64)]
         )
-        steps = self.steps.iloc[idx].reset_index(drop=True)
         meta = dataclasses.replace(
             self.meta, subjects={k: v for k, v in self.meta.subjects.items() if k in chosen}
         )
-        return BehaviourLog(steps, meta, path=self.path, validate=False)
+        columns = {name: _take(v, idx) for name, v in self._cols().items()}
+        return BehaviourLog(columns, meta, path=self.path, validate=False)
 
     @classmethod
     def concat(cls, logs: Sequence[BehaviourLog]) -> BehaviourLog:
@@ -263,6 +315,8 @@ class BehaviourLog:
             subjects=subjects,
             notes=tuple(notes),
         )
+        import pandas as pd
+
         steps = pd.concat([log.steps for log in logs], ignore_index=True)
         return cls(steps, meta, path=" + ".join(log.path for log in logs))
 
@@ -276,6 +330,12 @@ class BehaviourLog:
             and self.steps.equals(other.steps)
             and list(self.steps.dtypes) == list(other.steps.dtypes)
         )
+
+
+def _take(values: Any, idx: np.ndarray) -> Any:
+    if hasattr(values, "iloc"):
+        return values.iloc[idx].reset_index(drop=True)
+    return np.asarray(values)[idx]
 
 
 def _short_list(items: list[str], n: int = 8) -> str:

@@ -32,8 +32,9 @@ from mcap.writer import CompressionType, Writer
 from modfit.common import modfit_version
 from modfit.errors import LogFormatError
 from modfit.formats.atomic import atomic_write
+from modfit.formats.frames import STR_DTYPE
 from modfit.formats.log import BehaviourLog, LogMeta
-from modfit.formats.validate import STR_DTYPE, canonical_columns, is_info
+from modfit.formats.validate import canonical_columns, is_info
 
 PROFILE = "modfit"
 METADATA_NAME = "modfit"

@@ -12,20 +12,11 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-import pandas as pd
-
 from modfit.agent.spec import ModuleSpec
 from modfit.common import did_you_mean, jsonable, modfit_version
 from modfit.errors import LogFormatError
 
 SCHEMA_VERSION = 1
-
-try:  # pandas >= 2.3: the string dtype with NaN as its missing value (pandas 3's "str")
-    STR_DTYPE = pd.StringDtype(na_value=np.nan)
-except TypeError:  # pragma: no cover - older pandas
-    STR_DTYPE = pd.StringDtype()
-
 
 def _jsonable(value: Any) -> Any:
     """``value`` as plain JSON data (numpy scalars and arrays become lists and numbers)."""

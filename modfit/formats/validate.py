@@ -1,25 +1,26 @@
 """Checks of a behaviour log against the canonical schema (``docs/log-format.md``).
 
-Every check is vectorised (a 1e5-step log is checked in a fraction of a
-second) and the first problem found raises one
+The checks read numpy columns and import no pandas, so that reading a log
+and fitting it never pay for pandas (a DataFrame is turned into columns by
+``modfit.formats.frames``). Every check is vectorised (a 1e5-step log is
+checked in a fraction of a second) and the first problem found raises one
 :class:`modfit.errors.LogFormatError` naming the file, the row (CSV line or
 MCAP message index), the column, what was expected and what was found.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from modfit.common import did_you_mean
 from modfit.errors import LogFormatError
-from modfit.formats.meta import STR_DTYPE, LogMeta
+from modfit.formats.meta import LogMeta
 
-__all__ = ["STR_DTYPE", "Column", "canonical_columns", "is_info", "validate_steps"]
-
-
+__all__ = ["Column", "canonical_columns", "check_names", "is_info", "validate_columns"]
 
 @dataclass(frozen=True)
 class Column:
@@ -91,57 +92,120 @@ class _Checker:
         return int(hits[0]) if hits.size else None
 
 
-def _missing(s: pd.Series) -> np.ndarray:
-    miss = s.isna().to_numpy(dtype=bool, copy=True)
-    if s.dtype == object or isinstance(s.dtype, pd.StringDtype):
-        miss |= (s.astype(object) == "").to_numpy(dtype=bool)
-    return miss
+def factorize(values: np.ndarray) -> tuple[np.ndarray, list]:
+    """Codes by first appearance and the distinct values; None gets code -1.
+
+    Only the first value of each run of equal values is looked up, so a
+    column that changes once per episode costs one comparison per step.
+    """
+    n = len(values)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64), []
+    heads = np.flatnonzero(np.r_[True, values[1:] != values[:-1]])
+    table: dict = {}
+    head_codes = [-1 if v is None else table.setdefault(v, len(table)) for v in values[heads]]
+    codes = np.repeat(np.array(head_codes, dtype=np.int64), np.diff(np.r_[heads, n]))
+    return codes, list(table)
 
 
-def _to_int(s: pd.Series, col: Column, ck: _Checker) -> pd.Series:
+def _missing(values: np.ndarray) -> np.ndarray:
+    if values.dtype.kind == "f":
+        return np.isnan(values)
+    if values.dtype.kind in "US":
+        return values == values.dtype.type()
+    if values.dtype.kind != "O":
+        return np.zeros(len(values), dtype=bool)
+    miss = (values == None) | (values == "")  # noqa: E711 - elementwise, not identity
+    return miss | np.not_equal(values, values)  # NaN, the one value unequal to itself
+
+
+def _show(value: Any) -> str:
+    return repr(value.item() if isinstance(value, np.generic) else value)
+
+
+def _parse_number(value: Any, integer: bool) -> float | int | None:
+    """A cell as a number, or None if it is not one (text is parsed as pandas would)."""
+    if isinstance(value, bool | np.bool_):
+        return None
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        return None if value != value else float(value)
+    if not isinstance(value, str) or "_" in value:
+        return None
+    if integer:
+        try:
+            return int(value)
+        except ValueError:
+            pass
+    try:
+        num = float(value)
+    except ValueError:
+        return None
+    return None if num != num else num
+
+
+def _numbers(values: np.ndarray, miss: np.ndarray, integer: bool, col: Column, ck: _Checker,
+             what: str) -> np.ndarray:
+    """Object cells as numbers: int64 where every one is a whole number in range, else float64."""
+    parsed = [None if m else _parse_number(v, integer) for v, m in zip(values, miss, strict=True)]
+    bad = ck.first(np.fromiter((p is None for p in parsed), bool, len(parsed)) & ~miss)
+    if bad is not None:
+        ck.fail(f"expected {what}, found {_show(values[bad])}", bad, col.name)
+    whole = [p for p in parsed if isinstance(p, int)]
+    if integer and len(whole) == len(parsed):
+        big = ck.first(np.fromiter((abs(p) >= 2**62 for p in whole), bool, len(whole)))
+        if big is not None:
+            ck.fail(_range_msg(col, whole[big]), big, col.name)
+        return np.array(whole, dtype=np.int64)
+    return np.array([np.nan if p is None else float(p) for p in parsed], dtype=np.float64)
+
+
+def _to_int(values: np.ndarray, col: Column, ck: _Checker) -> np.ndarray:
+    """int64; -1 where an optional cell is empty."""
     name = col.name
-    miss = _missing(s)
-    if pd.api.types.is_bool_dtype(s.dtype):
-        ck.fail(f"expected an integer, found {s.iloc[0]!r}", 0, name)
-    if pd.api.types.is_integer_dtype(s.dtype):
-        num = s
+    miss = _missing(values)
+    if values.dtype.kind == "b":
+        ck.fail(f"expected an integer, found {_show(values[0])}", 0, name)
+    ints: np.ndarray
+    if values.dtype.kind in "iu":
+        ints = values.astype(np.int64)
     else:
-        if pd.api.types.is_float_dtype(s.dtype):
-            num = s.astype("float64")
+        if values.dtype.kind == "f":
+            num = values.astype(np.float64)
         else:
-            obj = s.astype(object).where(~miss, None)
-            num = pd.to_numeric(obj, errors="coerce")
-            bad = ck.first(num.isna().to_numpy() & ~miss)
+            num = _numbers(values, miss, True, col, ck, "an integer")
+        if num.dtype.kind == "f":
+            with np.errstate(invalid="ignore"):
+                frac = ~miss & ~(np.isfinite(num) & (num == np.floor(num)))
+            bad = ck.first(frac)
             if bad is not None:
-                ck.fail(f"expected an integer, found {s.iloc[bad]!r}", bad, name)
-        vals = num.to_numpy(dtype=np.float64, na_value=np.nan)
-        with np.errstate(invalid="ignore"):
-            frac = ~miss & ~(np.isfinite(vals) & (vals == np.floor(vals)))
-        bad = ck.first(frac)
-        if bad is not None:
-            ck.fail(f"expected an integer, found {s.iloc[bad]!r}", bad, name)
-        with np.errstate(invalid="ignore"):
-            huge = ~miss & (np.abs(vals) >= 2.0**62)
-        bad = ck.first(huge)
-        if bad is not None:
-            ck.fail(_range_msg(col, s.iloc[bad]), bad, name)
+                ck.fail(f"expected an integer, found {_show(values[bad])}", bad, name)
+            with np.errstate(invalid="ignore"):
+                huge = ~miss & (np.abs(num) >= 2.0**62)
+            bad = ck.first(huge)
+            if bad is not None:
+                ck.fail(_range_msg(col, values[bad]), bad, name)
+            ints = np.where(miss, 0, num).astype(np.int64)
+        else:
+            ints = num
     if col.nonempty:
         bad = ck.first(miss)
         if bad is not None:
             ck.fail("expected an integer, found an empty value", bad, name)
-    out = num.astype("int64") if col.nonempty else num.astype("Int64")
-    vals = out.to_numpy(dtype=np.int64, na_value=0)
-    lo_bad = ck.first(~miss & (vals < 0))
+    lo_bad = ck.first(~miss & (ints < 0))
     if lo_bad is not None:
-        ck.fail(_range_msg(col, vals[lo_bad]), lo_bad, name)
+        ck.fail(_range_msg(col, ints[lo_bad]), lo_bad, name)
     if col.upper is not None:
-        hi_bad = ck.first(~miss & (vals >= col.upper))
+        hi_bad = ck.first(~miss & (ints >= col.upper))
         if hi_bad is not None:
-            ck.fail(_range_msg(col, vals[hi_bad]), hi_bad, name)
-    return out
+            ck.fail(_range_msg(col, ints[hi_bad]), hi_bad, name)
+    if miss.any():
+        ints = np.where(miss, -1, ints)
+    return ints
 
 
-def _range_msg(col: Column, value: int) -> str:
+def _range_msg(col: Column, value: Any) -> str:
     if col.upper is None:
         return f"expected an integer >= 0, found {value}"
     what = "states" if col.name.startswith("state_") else "actions"
@@ -149,48 +213,39 @@ def _range_msg(col: Column, value: int) -> str:
     return f"expected an integer in 0..{col.upper - 1} ({whose} {col.upper} {what}), found {value}"
 
 
-def _to_float(s: pd.Series, col: Column, ck: _Checker) -> pd.Series:
+def _to_float(values: np.ndarray, col: Column, ck: _Checker) -> np.ndarray:
+    """float64; NaN where an optional cell is empty."""
     name = col.name
-    miss = _missing(s)
-    if pd.api.types.is_bool_dtype(s.dtype):
-        ck.fail(f"expected a number, found {s.iloc[0]!r}", 0, name)
-    if pd.api.types.is_numeric_dtype(s.dtype):
-        num = s.astype("float64")
+    miss = _missing(values)
+    if values.dtype.kind == "b":
+        ck.fail(f"expected a number, found {_show(values[0])}", 0, name)
+    if values.dtype.kind in "iuf":
+        num = values.astype(np.float64)
     else:
-        obj = s.astype(object).where(~miss, None)
-        num = pd.to_numeric(obj, errors="coerce").astype("float64")
-        bad = ck.first(num.isna().to_numpy() & ~miss)
-        if bad is not None:
-            ck.fail(f"expected a finite number, found {s.iloc[bad]!r}", bad, name)
-    vals = num.to_numpy(dtype=np.float64, na_value=np.nan)
+        num = _numbers(values, miss, False, col, ck, "a finite number").astype(np.float64)
     if col.nonempty:
         bad = ck.first(miss)
         if bad is not None:
             ck.fail("expected a number, found an empty value", bad, name)
-    bad = ck.first(~miss & ~np.isfinite(vals))
+    bad = ck.first(~miss & ~np.isfinite(num))
     if bad is not None:
-        ck.fail(f"expected a finite number, found {vals[bad]!r}", bad, name)
+        ck.fail(f"expected a finite number, found {_show(num[bad])}", bad, name)
     return num
 
 
-def _to_str(s: pd.Series, col: Column, ck: _Checker) -> pd.Series:
-    miss = _missing(s)
+def _to_str(values: np.ndarray, col: Column, ck: _Checker) -> np.ndarray:
+    """Objects: str, None where an optional cell is empty."""
+    miss = _missing(values)
     if col.nonempty:
         bad = ck.first(miss)
         if bad is not None:
             ck.fail("expected a non-empty value, found an empty one", bad, col.name)
-    return s.astype(object).where(~miss, None).astype(STR_DTYPE)
-
-
-def _normalise_info(s: pd.Series) -> pd.Series:
-    if isinstance(s.dtype, pd.StringDtype):
-        return s.astype(object).where(~_missing(s), None).astype(STR_DTYPE)
-    if s.dtype == object:
-        miss = _missing(s)
-        present = s[~miss]
-        if len(present) and all(isinstance(v, str) for v in present):
-            return s.where(~miss, None).astype(STR_DTYPE)
-    return s
+    if values.dtype.kind == "O" and set(map(type, values[~miss])) <= {str}:
+        out = values.copy()
+    else:
+        out = np.array([str(v) for v in values], dtype=object)
+    out[miss] = None
+    return out
 
 
 def _column_error(name: str, cols: dict[str, Column], meta: LogMeta, ck: _Checker) -> None:
@@ -210,8 +265,25 @@ def _column_error(name: str, cols: dict[str, Column], meta: LogMeta, ck: _Checke
     )
 
 
-def validate_steps(
-    steps: pd.DataFrame,
+def check_names(
+    names: Sequence[str], meta: LogMeta, *, path: str = "<memory>", header_row: int | None = None
+) -> None:
+    """Refuse a repeated, unknown or missing column name (naming the header line)."""
+    ck = _Checker(path, 0, "row", header_row)
+    cols = {c.name: c for c in canonical_columns(meta)}
+    dup = sorted({c for c in names if names.count(c) > 1})
+    if dup:
+        ck.fail(f"column {dup[0]!r} appears more than once", None, dup[0])
+    for name in names:
+        if name not in cols and not is_info(name):
+            _column_error(name, cols, meta, ck)
+    for c in cols.values():
+        if c.required and c.name not in names:
+            ck.fail(f"required column {c.name!r} is missing", None, c.name)
+
+
+def validate_columns(
+    columns: Mapping[str, Any],
     meta: LogMeta,
     *,
     path: str = "<memory>",
@@ -219,13 +291,15 @@ def validate_steps(
     unit: str = "row",
     header_row: int | None = None,
     row_lines: np.ndarray | None = None,
-) -> pd.DataFrame:
-    """Check a step table and return it with canonical column order and dtypes.
+) -> dict[str, Any]:
+    """Check a step table, given as columns, and return its canonical columns.
 
     Parameters
     ----------
-    steps : pandas.DataFrame
-        One row per step.
+    columns : mapping
+        Column name -> one value per step: a numpy array (numbers, booleans,
+        or objects such as text; None, NaN and "" are empty cells) or, for
+        ``info_`` columns, anything with a length (kept as given).
     meta : LogMeta
         The log's modules and action space.
     path : str
@@ -244,11 +318,13 @@ def validate_steps(
 
     Returns
     -------
-    pandas.DataFrame
-        A new frame: ``subject``, ``active``, ``condition`` as strings;
-        ``episode``, ``step``, ``action`` as int64; per-module states and
-        actions as nullable Int64; rewards as float64; ``info_`` columns as
-        given (text as strings). Index 0..T-1.
+    dict
+        Canonical columns first, in schema order, then the ``info_`` columns
+        as given: ``subject``, ``active``, ``condition`` as object arrays of
+        str (None where empty); ``episode``, ``step``, ``action`` and the
+        per-module states and actions as int64 (-1 where empty); rewards as
+        float64 (NaN where empty). ``modfit.formats.frames`` turns it into
+        the DataFrame of ``docs/log-format.md``.
 
     Raises
     ------
@@ -256,43 +332,32 @@ def validate_steps(
         At the first problem.
     """
     ck = _Checker(path, row_offset, unit, header_row, row_lines)
-    if not isinstance(steps, pd.DataFrame):
-        raise TypeError(f"steps must be a pandas DataFrame, got {type(steps).__name__}")
-    cols = {c.name: c for c in canonical_columns(meta)}
-    names = [str(c) for c in steps.columns]
-    dup = sorted({c for c in names if names.count(c) > 1})
-    if dup:
-        ck.fail(f"column {dup[0]!r} appears more than once", None, dup[0])
-    for name in names:
-        if name not in cols and not is_info(name):
-            _column_error(name, cols, meta, ck)
-    for c in cols.values():
-        if c.required and c.name not in names:
-            ck.fail(f"required column {c.name!r} is missing", None, c.name)
-
-    df = steps.reset_index(drop=True)
-    df.columns = names
-    out: dict[str, pd.Series] = {}
-    for c in cols.values():
-        if c.name not in df.columns:
+    names = [str(c) for c in columns]
+    check_names(names, meta, path=path, header_row=header_row)
+    data = dict(zip(names, columns.values(), strict=True))
+    lengths = {len(v) for v in data.values()}
+    if len(lengths) > 1:
+        raise ValueError(f"{path}: columns of different lengths {sorted(lengths)}")
+    result: dict[str, Any] = {}
+    for c in canonical_columns(meta):
+        if c.name not in data:
             continue
-        s = df[c.name]
+        values = np.asarray(data[c.name])
+        if values.ndim != 1:
+            raise ValueError(f"{path}: column {c.name!r} is not one-dimensional")
         if c.kind == "int":
-            out[c.name] = _to_int(s, c, ck)
+            result[c.name] = _to_int(values, c, ck)
         elif c.kind == "float":
-            out[c.name] = _to_float(s, c, ck)
+            result[c.name] = _to_float(values, c, ck)
         else:
-            out[c.name] = _to_str(s, c, ck)
-    for name in names:
-        if is_info(name):
-            out[name] = _normalise_info(df[name])
-    result = pd.DataFrame(out, index=pd.RangeIndex(len(df)))
-    n = len(result)
+            result[c.name] = _to_str(values, c, ck)
+    result.update((name, data[name]) for name in names if is_info(name))
+    n = len(result["subject"])
     if n == 0:
         return result
 
     # ---- order: subjects contiguous, episodes non-decreasing, steps 0, 1, 2, ...
-    subj_codes, subj_uniques = pd.factorize(result["subject"])
+    subj_codes, subj_uniques = factorize(result["subject"])
     new_subj = np.r_[True, subj_codes[1:] != subj_codes[:-1]]
     bad = ck.first(np.r_[False, subj_codes[1:] < subj_codes[:-1]])
     if bad is not None:
@@ -302,7 +367,7 @@ def validate_steps(
             bad,
             "subject",
         )
-    ep = result["episode"].to_numpy()
+    ep = result["episode"]
     bad = ck.first(np.r_[False, (ep[1:] < ep[:-1]) & ~new_subj[1:]])
     if bad is not None:
         ck.fail(
@@ -312,14 +377,14 @@ def validate_steps(
             "episode",
         )
     new_ep = new_subj | np.r_[True, ep[1:] != ep[:-1]]
-    st = result["step"].to_numpy()
+    st = result["step"]
     expected = np.empty(n, dtype=np.int64)
     expected[0] = 0
     expected[1:] = st[:-1] + 1
     expected[new_ep] = 0
     bad = ck.first(st != expected)
     if bad is not None:
-        where = f"episode {ep[bad]} of subject {str(result['subject'].iloc[bad])!r}"
+        where = f"episode {ep[bad]} of subject {result['subject'][bad]!r}"
         if new_ep[bad]:
             msg = f"expected step 0 at the start of {where}, found {st[bad]}"
         else:
@@ -331,7 +396,7 @@ def validate_steps(
         ck.fail(msg, bad, "step")
 
     # ---- active sets
-    act_codes, act_uniques = pd.factorize(result["active"])
+    act_codes, act_uniques = factorize(result["active"])
     index = {m: j for j, m in enumerate(meta.module_names)}
     table = np.zeros((len(act_uniques), len(index)), dtype=bool)
     for u, text in enumerate(act_uniques):
@@ -361,8 +426,8 @@ def validate_steps(
             bad,
             "active",
         )
-    if "condition" in result.columns:
-        cond_codes, cond_uniques = pd.factorize(result["condition"], use_na_sentinel=True)
+    if "condition" in result:
+        cond_codes, cond_uniques = factorize(result["condition"])
         bad = ck.first(np.r_[False, cond_codes[1:] != cond_codes[:-1]] & ~new_ep)
         if bad is not None:
 
@@ -382,7 +447,7 @@ def validate_steps(
     for j, m in enumerate(meta.module_names):
         for prefix in prefixes:
             name = f"{prefix}_{m}"
-            given = result[name].notna().to_numpy()
+            given = result[name] >= 0
             bad = ck.first(given & ~active[:, j])
             if bad is not None:
                 ck.fail(
