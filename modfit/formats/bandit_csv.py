@@ -8,15 +8,16 @@ or session column) is optional; without it each subject is one episode.
 
 from __future__ import annotations
 
+import math
 import os
 
 import numpy as np
-import pandas as pd
 
 from modfit.agent.spec import ModuleSpec, index_within_runs
 from modfit.errors import LogFormatError
 from modfit.formats.csv_table import read_table
 from modfit.formats.log import BehaviourLog, LogMeta
+from modfit.formats.validate import factorize
 
 ROLES = ("subject", "episode", "choice", "reward")
 REQUIRED_ROLES = ("subject", "choice", "reward")
@@ -74,72 +75,63 @@ def read_bandit_csv(
     path = str(path)
     mapping = parse_columns(columns)
     table = read_table(path, what="bandit CSV")
-    raw = table.frame.fillna("")
-    lines = table.lines
-    missing = [f"{r}={c}" for r, c in mapping.items() if c not in raw.columns]
+    cells, lines = table.cells, table.lines
+    missing = [f"{r}={c}" for r, c in mapping.items() if c not in cells]
     if missing:
         raise LogFormatError(
             path,
-            f"columns not found: {', '.join(missing)}; the file has {', '.join(raw.columns)}",
+            f"columns not found: {', '.join(missing)}; the file has {', '.join(cells)}",
             row=table.header_line,
         )
-    notes: list[str] = []
+    raw = {role: np.array([_strip(v) for v in cells[col]], dtype=object)
+           for role, col in mapping.items()}
     for role, col in mapping.items():
-        empty = np.flatnonzero(raw[col].str.strip().to_numpy() == "")
+        empty = np.flatnonzero(raw[role] == "")
         if empty.size:
             raise LogFormatError(
                 path, f"empty {role} value", row=int(lines[empty[0]]), field=col
             )
-    subject = raw[mapping["subject"]].astype(str).to_numpy()
-    codes, labels = _choice_codes(
-        raw[mapping["choice"]], path, mapping["choice"], notes, table.header_line
-    )
-    reward = pd.to_numeric(raw[mapping["reward"]], errors="coerce").to_numpy(float)
+    notes: list[str] = []
+    subject = np.array([str(v) for v in cells[mapping["subject"]]], dtype=object)
+    codes, labels = _choice_codes(raw["choice"], path, mapping["choice"], notes,
+                                  table.header_line)
+    reward = np.array([_as_float(v) for v in cells[mapping["reward"]]], dtype=np.float64)
     bad = np.flatnonzero(~np.isfinite(reward))
     if bad.size:
         raise LogFormatError(
-            path, f"expected a finite number, got {raw[mapping['reward']].iloc[bad[0]]!r}",
+            path, f"expected a finite number, got {cells[mapping['reward']][bad[0]]!r}",
             row=int(lines[bad[0]]), field=mapping["reward"],
         )
-    order = pd.unique(subject)
-    rank = {s: i for i, s in enumerate(order)}
-    subj_rank = np.array([rank[s] for s in subject])
+    subj_rank, order = factorize(subject)
     if np.any(np.diff(subj_rank) < 0):
         row = int(lines[np.flatnonzero(np.diff(subj_rank) < 0)[0] + 1])
         raise LogFormatError(path, "a subject's rows must be contiguous", row=row,
                              field=mapping["subject"])
+    n = len(subject)
+    starts = np.ones(n, dtype=bool)
+    starts[1:] = subject[1:] != subject[:-1]
+    episode = np.zeros(n, dtype=np.int64)
     if "episode" in mapping:
-        ep_raw = raw[mapping["episode"]].to_numpy()
-        episode = np.zeros(len(raw), dtype=np.int64)
-        for s in order:
-            idx = np.flatnonzero(subject == s)
-            names = pd.unique(ep_raw[idx])
-            num = {n: i for i, n in enumerate(names)}
-            episode[idx] = [num[v] for v in ep_raw[idx]]
-            if np.any(np.diff(episode[idx]) < 0):
-                row = int(lines[idx[np.flatnonzero(np.diff(episode[idx]) < 0)[0] + 1]])
-                raise LogFormatError(path, "an episode's rows must be contiguous", row=row,
-                                     field=mapping["episode"])
-    else:
-        episode = np.zeros(len(raw), dtype=np.int64)
-    starts = np.ones(len(raw), dtype=bool)
-    starts[1:] = (subject[1:] != subject[:-1]) | (episode[1:] != episode[:-1])
-    step = index_within_runs(starts)
-    steps = pd.DataFrame(
-        {
-            "subject": subject,
-            "episode": episode,
-            "step": step,
-            "active": "choice",
-            "action": codes,
-            "reward": reward,
-            "state_choice": pd.array(np.zeros(len(raw), dtype=np.int64), dtype="Int64"),
-        }
-    )
+        ep_raw = cells[mapping["episode"]]
+        bounds = [*np.flatnonzero(starts), n]
+        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+            episode[a:b] = factorize(ep_raw[a:b])[0]
+            back = np.flatnonzero(np.diff(episode[a:b]) < 0)
+            if back.size:
+                raise LogFormatError(path, "an episode's rows must be contiguous",
+                                     row=int(lines[a + back[0] + 1]), field=mapping["episode"])
+        starts[1:] |= episode[1:] != episode[:-1]
+    steps = {
+        "subject": subject,
+        "episode": episode,
+        "step": index_within_runs(starts),
+        "active": np.full(n, "choice", dtype=object),
+        "action": codes,
+        "reward": reward,
+        "state_choice": np.zeros(n, dtype=np.int64),
+    }
     used = set(mapping.values())
-    for col in raw.columns:
-        if col not in used:
-            steps[f"info_{col}"] = raw[col].to_numpy()
+    steps.update((f"info_{col}", values) for col, values in cells.items() if col not in used)
     meta = LogMeta(
         task="bandit",
         modules=(ModuleSpec("choice", 1, len(labels)),),
@@ -151,22 +143,31 @@ def read_bandit_csv(
     return BehaviourLog(steps, meta, path=path)
 
 
-def _choice_codes(col: pd.Series, path: str, name: str, notes: list[str], header: int):
-    values = col.str.strip().to_numpy(dtype=object)
-    labels = sorted(pd.unique(values), key=_label_key)
+def _strip(cell: str | None) -> str:
+    return "" if cell is None else cell.strip()
+
+
+def _as_float(cell: str | None) -> float:
+    try:
+        return float(cell) if cell is not None and "_" not in cell else math.nan
+    except ValueError:
+        return math.nan
+
+
+def _choice_codes(values: np.ndarray, path: str, name: str, notes: list[str], header: int):
+    labels = sorted(factorize(values)[1], key=_label_key)
     if len(labels) < 2:
         raise LogFormatError(
             path, f"only one choice label ({labels[0]!r}): a bandit needs at least two arms",
             row=header, field=name,
         )
     as_int = [_as_int(x) for x in labels]
-    if all(v is not None for v in as_int) and as_int == list(range(len(labels))):
-        return np.array([_as_int(v) for v in values], dtype=np.int64), labels
     code = {label: i for i, label in enumerate(labels)}
-    notes.append(
-        f"{name}: labels mapped in sorted order: "
-        + ", ".join(f"{label!r} -> {i}" for label, i in code.items())
-    )
+    if not (all(v is not None for v in as_int) and as_int == list(range(len(labels)))):
+        notes.append(
+            f"{name}: labels mapped in sorted order: "
+            + ", ".join(f"{label!r} -> {i}" for label, i in code.items())
+        )
     return np.array([code[v] for v in values], dtype=np.int64), labels
 
 
