@@ -128,29 +128,25 @@ class PosteriorResult(FitResult):
     def _subject_flags(self, subject: str) -> list[str]:
         return self.diagnostics_.flags([_key(n, subject) for n in self.free])
 
-    def _build(self) -> None:
-        super()._build()
+    def _table(self) -> tuple[list[str], list[dict[str, Any]]]:
+        cols, rows = super()._table()
         t = self.diagnostics_.table
-        df = self.subjects_
-        extra: dict[str, list] = {}
-        for n in self.free:
-            for col, src in (("sd", "sd"), ("hdi_low", "hdi_low"), ("hdi_high", "hdi_high"),
-                             ("r_hat", "r_hat"), ("ess_bulk", "ess_bulk"),
-                             ("ess_tail", "ess_tail")):
-                extra[f"{col}_{n}"] = [
-                    float(t.at[_key(n, s), src]) if _key(n, s) in t.index else math.nan
-                    for s in df["subject"].astype(str)
-                ]
-        extra["n_divergent"] = [self.diagnostics_.n_divergent] * len(df)
-        extra["n_maxdepth"] = [self.diagnostics_.n_maxdepth] * len(df)
+        stats = ("sd", "hdi_low", "hdi_high", "r_hat", "ess_bulk", "ess_tail")
         run_flags = self.diagnostics_.sampler_flags()
-        extra["flags"] = [
-            "; ".join(run_flags + self._subject_flags(s) if e is None or e != e else [])
-            for s, e in zip(df["subject"].astype(str), df["error"], strict=True)
-        ]
-        add = pd.DataFrame(extra, index=df.index)
+        for row in rows:
+            s = row["subject"]
+            for n in self.free:
+                for col in stats:
+                    key = _key(n, s)
+                    row[f"{col}_{n}"] = float(t.at[key, col]) if key in t.index else math.nan
+            row["n_divergent"] = self.diagnostics_.n_divergent
+            row["n_maxdepth"] = self.diagnostics_.n_maxdepth
+            e = row["error"]
+            row["flags"] = "; ".join(run_flags + self._subject_flags(s) if e is None else [])
+        extra = [f"{col}_{n}" for n in self.free for col in stats]
+        extra += ["n_divergent", "n_maxdepth", "flags"]
         n_names = 2 + len(self.names) + len(self.free)
-        self.subjects_ = pd.concat([df.iloc[:, :n_names], add, df.iloc[:, n_names:]], axis=1)
+        return cols[:n_names] + extra + cols[n_names:], rows
 
     def summary(self) -> str:
         """Posterior means, SDs and HDIs across subjects, group posterior and diagnostics."""

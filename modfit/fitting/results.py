@@ -14,11 +14,14 @@ or finite-difference gradients). The CSV holds the totals (``n_fev``,
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -197,6 +200,81 @@ def _totals_as_counts(row: Any) -> dict[str, list[int]]:
     return out
 
 
+def _floats(values: Any) -> np.ndarray:
+    return np.array(list(values), dtype=float)
+
+
+def _nansum(v: np.ndarray) -> float:
+    """``Series.sum()``: the sum of the non-NaN values (0 when there are none)."""
+    return float(np.where(np.isnan(v), 0.0, v).sum())
+
+
+def _nanmean(v: np.ndarray) -> float:
+    """``Series.mean()``: the mean of the non-NaN values (NaN when there are none)."""
+    n = int((~np.isnan(v)).sum())
+    return _nansum(v) / n if n else math.nan
+
+
+def _nanstd(v: np.ndarray) -> float:
+    """``Series.std(ddof=1)`` of the non-NaN values, by pandas' two-pass sums."""
+    missing = np.isnan(v)
+    n = int((~missing).sum())
+    if n < 2:
+        return math.nan
+    filled = np.where(missing, 0.0, v)
+    sqr = np.where(missing, 0.0, (filled.sum() / n - filled) ** 2)
+    return float(np.sqrt(sqr.sum() / (n - 1)))
+
+
+def _nanmedian(v: np.ndarray) -> float:
+    """``Series.median()``: the median of the non-NaN values (NaN when there are none)."""
+    present = v[~np.isnan(v)]
+    return float(np.nanmedian(present)) if present.size else math.nan
+
+
+def _missing(v: Any) -> bool:
+    return v is None or (isinstance(v, float | np.floating) and math.isnan(v))
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, int | float | np.integer | np.floating) and not isinstance(
+        v, bool | np.bool_
+    )
+
+
+def _csv_cells(values: list[Any]) -> list[Any]:
+    """One column's cells as ``DataFrame.to_csv`` writes them.
+
+    Numbers that pandas stores in a float column are written as that
+    column's float type prints them: numpy floats alone keep their own
+    (``float32`` prints ``0.1``); with a Python float, integer or missing
+    value among them the column is float64 and prints ``repr``, integers
+    included (``3.0``). Other columns go to the csv writer as they are.
+    Missing values (None, NaN) are empty cells.
+    """
+    present = [v for v in values if not _missing(v)]
+    if values and all(isinstance(v, np.floating) for v in values):
+        kind = np.result_type(*{type(v) for v in values}).type
+        return ["" if _missing(v) else str(kind(v)) for v in values]
+    as_float = (
+        bool(present)
+        and all(_number(v) for v in present)
+        and (len(present) < len(values) or any(isinstance(v, float | np.floating) for v in present))
+    )
+    if as_float:
+        return ["" if _missing(v) else repr(float(v)) for v in values]
+    return ["" if _missing(v) else v for v in values]
+
+
+def _csv_text(columns: Sequence[str], rows: Sequence[dict[str, Any]]) -> str:
+    """``pd.DataFrame(rows, columns=columns).to_csv(index=False)``, written without pandas."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator=os.linesep)
+    writer.writerow(columns)
+    writer.writerows(zip(*(_csv_cells([r[c] for r in rows]) for c in columns), strict=True))
+    return buf.getvalue()
+
+
 class FitResult:
     """Fits of one model to a set of subjects.
 
@@ -221,7 +299,10 @@ class FitResult:
     Attributes
     ----------
     params_ : DataFrame
-        Subjects (fitted ones) by parameters, natural scale.
+        Subjects (fitted ones) by parameters, natural scale. This and the
+        other tables (``bse_``, ``loglik_`` ... ``lme_``, ``subjects_``) are
+        built with pandas on first use; ``summary()`` and ``to_csv`` work
+        without them.
     bse_ : DataFrame
         Standard errors of the free parameters.
     loglik_, logpost_, aic_, bic_, lme_ : Series
@@ -270,12 +351,11 @@ class FitResult:
         self.n_iter_: int | None = group.get("n_iter")
         self.group_converged_: bool | None = group.get("converged")
         self.history_: list[float] = list(group.get("history", []))
-        self._build()
+        self.failed_ = {str(f.subject): str(f.error) for f in self.fits if f.error is not None}
 
     # -- tables ---------------------------------------------------------------
-    def _build(self) -> None:
-        import pandas as pd
-
+    def _table(self) -> tuple[list[str], list[dict[str, Any]]]:
+        """The columns and rows of ``subjects_``, built from the fits without pandas."""
         rows = []
         for f in self.fits:
             row: dict[str, Any] = {"subject": str(f.subject), "model": f.model}
@@ -296,17 +376,63 @@ class FitResult:
             + ["method", "logpost", "n_starts_at_best", "optima_min", "optima_max",
                "hessian_pd", "bound_params", "condition", "error", "n_fev", "n_gev"]
         )
-        self.subjects_ = pd.DataFrame(rows, columns=cols)
+        return cols, rows
+
+    @cached_property
+    def subjects_(self) -> pd.DataFrame:
+        """One row per subject, failed ones included (built on first use)."""
+        import pandas as pd
+
+        cols, rows = self._table()
+        return pd.DataFrame(rows, columns=cols)
+
+    @cached_property
+    def _fitted(self) -> pd.DataFrame:
         ok = self.subjects_[self.subjects_["error"].isna()].set_index("subject")
         ok.index.name = "subject"
-        self.params_ = ok[list(self.names)].astype(float)
-        self.bse_ = ok[[f"se_{n}" for n in self.free]].astype(float)
-        self.bse_.columns = list(self.free)
-        for name in ("loglik", "logpost", "aic", "bic", "lme"):
-            s = ok[name].astype(float)
-            s.name = name
-            setattr(self, f"{name}_", s)
-        self.failed_ = {str(f.subject): str(f.error) for f in self.fits if f.error is not None}
+        return ok
+
+    @cached_property
+    def params_(self) -> pd.DataFrame:
+        """Fitted subjects by parameters, natural scale."""
+        return self._fitted[list(self.names)].astype(float)
+
+    @cached_property
+    def bse_(self) -> pd.DataFrame:
+        """Standard errors of the free parameters of the fitted subjects."""
+        bse = self._fitted[[f"se_{n}" for n in self.free]].astype(float)
+        bse.columns = list(self.free)
+        return bse
+
+    def _column(self, name: str) -> pd.Series:
+        s = self._fitted[name].astype(float)
+        s.name = name
+        return s
+
+    @cached_property
+    def loglik_(self) -> pd.Series:
+        """Log-likelihood per fitted subject."""
+        return self._column("loglik")
+
+    @cached_property
+    def logpost_(self) -> pd.Series:
+        """Maximised objective per fitted subject."""
+        return self._column("logpost")
+
+    @cached_property
+    def aic_(self) -> pd.Series:
+        """AIC per fitted subject."""
+        return self._column("aic")
+
+    @cached_property
+    def bic_(self) -> pd.Series:
+        """BIC per fitted subject."""
+        return self._column("bic")
+
+    @cached_property
+    def lme_(self) -> pd.Series:
+        """Laplace log model evidence per fitted subject."""
+        return self._column("lme")
 
     @property
     def n_subjects(self) -> int:
@@ -337,8 +463,7 @@ class FitResult:
             every flagged subject (failed, not converged, at a bound,
             non-positive-definite Hessian).
         """
-        df = self.subjects_
-        ok = df[df["error"].isna()]
+        ok = [f for f in self.fits if f.error is None]
         n_ok = len(ok)
         width = 72
         lines = [
@@ -354,14 +479,14 @@ class FitResult:
             f"{'parameter':<16}{'mean':>12}{'sd':>12}{'median':>12}{'mean se':>12}{'at bound':>10}"
         )
         lines.append("-" * width)
-        bounds = [s.split() for s in ok["bound_params"].fillna("")]
+        bounds = [" ".join(f.bound_params).split() for f in ok]
         for n in self.free:
-            v = ok[n].astype(float)
-            se = ok[f"se_{n}"].astype(float)
+            v = _floats(f.params.get(n, math.nan) for f in ok)
+            se = _floats(f.se.get(n, math.nan) for f in ok)
             nb = sum(n in b for b in bounds)
             lines.append(
-                f"{n:<16}{v.mean():>12.4g}{v.std(ddof=1) if n_ok > 1 else math.nan:>12.4g}"
-                f"{v.median():>12.4g}{se.mean():>12.4g}{nb:>10d}"
+                f"{n:<16}{_nanmean(v):>12.4g}{_nanstd(v) if n_ok > 1 else math.nan:>12.4g}"
+                f"{_nanmedian(v):>12.4g}{_nanmean(se):>12.4g}{nb:>10d}"
             )
         if self.group_ is not None:
             lines.append("-" * width)
@@ -376,18 +501,18 @@ class FitResult:
             state = "converged" if self.group_converged_ else "NOT converged"
             lines.append(f"EM: {self.n_iter_} iterations, {state}")
         lines.append("-" * width)
-        n_conv = int(ok["converged"].sum())
-        n_bound = int(ok["at_bound"].sum())
-        n_npd = int((~ok["hessian_pd"].astype(bool)).sum())
+        n_conv = sum(bool(f.converged) for f in ok)
+        n_bound = sum(bool(f.at_bound) for f in ok)
+        n_npd = sum(not f.hessian_pd for f in ok)
         lines.append(
             f"converged: {n_conv}/{n_ok}    at a bound: {n_bound}    "
             f"Hessian not positive definite: {n_npd}"
         )
 
-        def tot(col: str) -> str:
-            v = ok[col].astype(float)
-            s = f"{v.sum():.2f}"
-            return s + (f" ({int(v.isna().sum())} NaN)" if v.isna().any() else "")
+        def tot(name: str) -> str:
+            v = _floats(getattr(f, name) for f in ok)
+            missing = int(np.isnan(v).sum())
+            return f"{_nansum(v):.2f}" + (f" ({missing} NaN)" if missing else "")
 
         lines.append(
             f"sum loglik: {tot('loglik')}    sum AIC: {tot('aic')}    sum BIC: {tot('bic')}"
@@ -395,21 +520,21 @@ class FitResult:
         lines.append(f"sum LME: {tot('lme')}")
         lines.extend(self._evaluations_lines())
         flagged = []
-        for _, r in df.iterrows():
+        for f in self.fits:
             why = []
-            if r["error"] is not None and not (isinstance(r["error"], float)):
-                why.append(f"failed: {r['error']}")
+            if f.error is not None:
+                why.append(f"failed: {f.error}")
             else:
-                if not r["converged"]:
+                if not f.converged:
                     why.append("not converged")
-                if r["at_bound"]:
-                    why.append(f"at bound ({r['bound_params']})")
-                if not r["hessian_pd"]:
+                if f.at_bound:
+                    why.append(f"at bound ({' '.join(f.bound_params)})")
+                if not f.hessian_pd:
                     why.append("Hessian not positive definite")
-                if r["n_starts"] > 1 and r["n_starts_at_best"] < 2:
-                    why.append(f"only {r['n_starts_at_best']} of {r['n_starts']} starts at best")
+                if f.n_starts > 1 and f.n_starts_at_best < 2:
+                    why.append(f"only {f.n_starts_at_best} of {f.n_starts} starts at best")
             if why:
-                flagged.append(f"  {r['subject']}: {'; '.join(why)}")
+                flagged.append(f"  {f.subject}: {'; '.join(why)}")
         if flagged:
             lines.append("flagged subjects:")
             lines.extend(flagged)
@@ -459,6 +584,10 @@ class FitResult:
     def to_csv(self, path: str | os.PathLike, sidecar: bool = True) -> Path:
         """Write ``subjects_`` to ``path`` (atomically) and a JSON sidecar ``<path>.json``.
 
+        Once ``subjects_`` has been built it is written as it stands (callers
+        may have added columns); until then the same text is written straight
+        from the fits, without pandas.
+
         The sidecar holds the model, method, parameter names, settings
         (seeds included), failures, group results and the versions of
         modfit, numpy, scipy and pandas. Hessians are not saved.
@@ -469,7 +598,11 @@ class FitResult:
             The CSV path.
         """
         path = Path(path)
-        _atomic_write_text(path, self.subjects_.to_csv(index=False))
+        if "subjects_" in self.__dict__:
+            text = self.subjects_.to_csv(index=False)
+        else:
+            text = _csv_text(*self._table())
+        _atomic_write_text(path, text)
         if sidecar:
             meta = {
                 "format": FORMAT,
