@@ -39,8 +39,41 @@ def test_fitting_path_loads_only_what_it_uses():
     assert loaded == set(), loaded
 
 
+def test_fit_results_need_no_pandas(tmp_path):
+    # what `modfit fit` does with one model's result: summary, failures, FITS.csv + sidecar
+    code = f"""
+import modfit.cli.fit, modfit.fitting.results, modfit.models.expert, modfit.models.registry
+from modfit.fitting.results import FitResult, SubjectFit
+ok = SubjectFit(subject="s1", model="m", method="mle", params={{"a": 0.1, "b": 2.0}},
+                se={{"a": 1e-05}}, loglik=-3.0, logpost=-3.0, n_obs=10, k=1, aic=8.0,
+                bic=8.3, lme=-4.0, converged=True, at_bound=True, n_starts=2,
+                bound_params=("a",), free=("a",), fev_per_start=(3, 4))
+bad = SubjectFit.failed("s2", "m", "mle", ("a", "b"), ("a",), "no data, none")
+r = FitResult([ok, bad], model="m", method="mle", names=("a", "b"), free=("a",))
+r.summary(), r.evaluations(), repr(r), r["s1"], r.n_subjects, r.failed_
+r.to_csv({str(tmp_path / "fits.csv")!r})
+"""
+    assert "pandas" not in loaded_after(code)
+    assert (tmp_path / "fits.csv.json").exists()
+
+
 def test_convert_knows_every_readable_format():
     from modfit.cli.convert import READ_FORMAT_NAMES
     from modfit.formats.detect import READ_FORMATS
 
     assert READ_FORMAT_NAMES == tuple(sorted(READ_FORMATS))
+
+
+def test_plain_bandit_fit_job_loads_no_pandas(tmp_path):
+    # issue 8's job, in small: read a plain bandit CSV, fit, summary, FITS.csv + sidecar
+    from benchmarks.likelihood import write_bandit_csv
+
+    csv = tmp_path / "bandit.csv"
+    write_bandit_csv(csv, n_subjects=3, n_blocks=2)
+    args = ["fit", str(csv), "--task", "bandit", "--columns",
+            "subject=subject,episode=block,choice=choice,reward=reward", "--starts", "2",
+            "--no-progress", "--out", str(tmp_path / "fits.csv")]
+    code = ("import contextlib, io\nfrom modfit.cli.main import main\n"
+            f"with contextlib.redirect_stdout(io.StringIO()):\n    main({args!r})")
+    assert "pandas" not in loaded_after(code)
+    assert (tmp_path / "fits.csv").read_text().count("\n") == 4

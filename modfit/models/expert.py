@@ -33,9 +33,9 @@ import numbers
 from dataclasses import dataclass, field
 from itertools import combinations
 from types import SimpleNamespace
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from modfit.errors import ModelSpecError
 from modfit.kernels import expert as kernels
@@ -43,6 +43,9 @@ from modfit.models.expert_likelihood import ExpertLikelihood, tabular_unit_value
 from modfit.models.parameters import Parameter
 from modfit.models.spec import ModelSpec
 from modfit.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 DEFAULT_RADII = {"obstacle": 0.1753, "target": 0.2134, "litter": 0.2134}
 DEFAULT_PATH_WIDTH = 0.8
