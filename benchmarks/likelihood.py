@@ -240,9 +240,17 @@ def process_table(csv: Path, tmp: Path, repeats: int) -> None:
           f"(best wall {min(walls):.2f} s)")
     print(f"   the same with --optimizer scipy: median {scipy_median:6.2f} s wall "
           f"({scipy_median / median:.1f}x the compiled optimiser's)")
-    print(f"   target 1.5 s, goal 0.9 s: {'met' if median <= 1.5 else 'NOT met'} by the wall "
-          f"time, {'met' if cpu <= 1.5 else 'NOT met'} by the CPU time (the CPU time is what "
-          "other work on the machine does not inflate)")
+    job = ["fit", str(csv), "--task", "bandit", "--columns", COLUMNS, "--starts", "5",
+           "--out", str(tmp / "fits.csv"), "--force", "--no-progress"]
+    print(f"   of {', '.join(HEAVY)} the job loads {heavy_loaded(cli_code(job), env)} "
+          "(numba's BLAS check imports scipy.linalg)")
+    for what, limit in (("target", 1.5), ("goal", 0.9)):
+        verdicts = ", ".join(f"{name} {'met' if t <= limit else 'NOT met'}" for name, t in
+                             (("median wall", median), ("best wall", min(walls)),
+                              ("median CPU", cpu)))
+        print(f"   {what} {limit} s: {verdicts}")
+    print("   (other work on the machine only ever adds time: the best run is nearest the code's "
+          "own cost, the median is what a user of this machine waits)")
 
 
 # -- 4. imports ----------------------------------------------------------------------------
@@ -265,27 +273,40 @@ def import_seconds(module: str, repeats: int) -> tuple[float, float]:
     return min(float(w) for w, _ in runs), min(float(c) for _, c in runs)
 
 
+HEAVY = ("numba", "scipy", "pandas")
+
+
+def heavy_loaded(code: str, env: dict | None = None) -> str:
+    """Which of numba, scipy and pandas a fresh interpreter has loaded after ``code``."""
+    probe = (f"import sys\n{code}\n"
+             f"print(' '.join(m for m in {HEAVY!r} if m in sys.modules) or 'none of them')")
+    out = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, env=env or child_env(),
+                         check=True, capture_output=True, text=True).stdout
+    return out.strip().splitlines()[-1]
+
+
+def cli_code(args: list[str]) -> str:
+    return ("import contextlib, io\nfrom modfit.cli.main import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n"
+            f"    try:\n        main({args!r})\n    except SystemExit:\n        pass")
+
+
 def import_table(repeats: int) -> None:
     bare = wall([sys.executable, "-c", "pass"], repeats)
     cpu0 = child_cpu()
     helps = wall([sys.executable, "-m", "modfit", "--help"], repeats)
     helps_cpu = (child_cpu() - cpu0) / repeats
-    probe = ("import contextlib, io, sys\nfrom modfit.cli.main import main\n"
-             "with contextlib.redirect_stdout(io.StringIO()):\n"
-             "    try:\n        main(['--help'])\n    except SystemExit:\n        pass\n"
-             "print(' '.join(m for m in ('numba', 'scipy', 'pandas') if m in sys.modules))")
-    heavy = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, env=child_env(), check=True,
-                           capture_output=True, text=True).stdout.strip()
     print(f"\n4. imports (best of {repeats}; target <= 0.5 s)")
     print(f"   python -m modfit --help, whole process: {helps:.3f} s wall, {helps_cpu:.3f} s CPU "
-          f"(bare interpreter {bare:.3f} s); loads {heavy or 'no numba, scipy or pandas'}")
-    print(f"   {'import':39s} {'wall s':>7s} {'CPU s':>7s}")
+          f"(bare interpreter {bare:.3f} s); of {', '.join(HEAVY)} it loads "
+          f"{heavy_loaded(cli_code(['--help']))}")
+    print(f"   {'import':39s} {'wall s':>7s} {'CPU s':>7s}  loads")
     for module in ("numpy", "scipy.optimize", "pandas", "numba", "modfit.fitting.optimize",
                    "modfit.fit", "modfit.fit, modfit.models.agent_models"):
         w, c = import_seconds(module, repeats)
-        print(f"   {module:39s} {w:7.3f} {c:7.3f}")
-    print("   (modfit.fit loads pandas; numba comes with the learner models, which a fit loads "
-          "first; scipy.optimize only for fits the compiled optimiser does not run)")
+        print(f"   {module:39s} {w:7.3f} {c:7.3f}  {heavy_loaded(f'import {module}')}")
+    print("   (numba comes with the learner models, which a fit loads first; scipy.optimize "
+          "only for fits the compiled optimiser does not run)")
 
 
 def machine_seconds() -> float:
@@ -320,7 +341,7 @@ def main() -> None:
         log = read_bandit_csv(csv, columns=COLUMNS)
         kernel_table(log, t_min)
         evaluations_table(log)
-        process_table(csv, tmp, repeats=max(2, repeats - 2))
+        process_table(csv, tmp, repeats=3 if args.quick else 7)
     import_table(repeats)
 
 

@@ -40,8 +40,8 @@ def prepare_datasets(
     if missing:
         raise UserError(f"{log.path} has no subject(s) {missing}; it has {log.subjects[:10]}")
     if by_condition is None:  # the model's choice, where the log has conditions
-        by_condition = model.fit_by_condition and "condition" in log.steps.columns
-    if by_condition and "condition" not in log.steps.columns:
+        by_condition = model.fit_by_condition and "condition" in log.column_names
+    if by_condition and "condition" not in log.column_names:
         raise UserError(f"a per-condition fit needs a 'condition' column; {log.path} has none")
     datasets, keys, failed = {}, {}, {}
     for s in subjects:
