@@ -53,7 +53,10 @@ class BehaviourLog:
     Attributes
     ----------
     steps : pandas.DataFrame
-        The steps, with canonical column order and dtypes.
+        The steps, with canonical column order and dtypes, built on first
+        use. Treat it as read-only: the log replays the checked columns it
+        was built from, so to change steps, edit a copy and build a new
+        BehaviourLog from it (which checks it again).
     meta : LogMeta
     path : str
     """
