@@ -7,6 +7,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pandas as pd
+import pytest
+
+from modfit.formats import BehaviourLog
+
 ROOT = Path(__file__).resolve().parents[1]
 HEAVY = ("numba", "pandas", "scipy", "scipy.stats", "cvxpy", "matplotlib", "dask", "tqdm")
 
@@ -77,3 +82,20 @@ def test_plain_bandit_fit_job_loads_no_pandas(tmp_path):
             f"with contextlib.redirect_stdout(io.StringIO()):\n    main({args!r})")
     assert "pandas" not in loaded_after(code)
     assert (tmp_path / "fits.csv").read_text().count("\n") == 4
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".mcap"])
+def test_canonical_log_fit_loads_no_pandas(tmp_path, suffix):
+    import modfit
+    from modfit.formats import write_log
+
+    log = modfit.simulate_log("bandit", "bandit", n_subjects=2, n_episodes=2, seed=3)
+    log.steps["info_gap"] = pd.array([1, None] * (len(log) // 2) + [1] * (len(log) % 2), "Int64")
+    path = tmp_path / f"log{suffix}"
+    write_log(BehaviourLog(log.steps, log.meta), path)
+    args = ["fit", str(path), "--model", "bandit", "--starts", "2", "--no-progress",
+            "--out", str(tmp_path / "fits.csv")]
+    code = ("import contextlib, io\nfrom modfit.cli.main import main\n"
+            f"with contextlib.redirect_stdout(io.StringIO()):\n    main({args!r})")
+    assert "pandas" not in loaded_after(code)
+    assert (tmp_path / "fits.csv").read_text().count("\n") == 3

@@ -81,6 +81,10 @@ def logs(draw) -> BehaviourLog:
             ),
         }
     )
+    if n >= 2:  # integers with an empty cell and a full one: nullable Int64 both ways
+        gap = draw(st.lists(st.one_of(st.none(), st.integers(-(2**40), 2**40)),
+                            min_size=n, max_size=n))
+        df["info_gap"] = pd.array([draw(st.integers(-5, 5)), *gap[1:-1], None], dtype="Int64")
     return BehaviourLog(df, META)
 
 

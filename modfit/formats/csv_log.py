@@ -13,22 +13,22 @@ from __future__ import annotations
 import io
 import json
 import os
-import re
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from modfit.errors import LogFormatError
 from modfit.formats.atomic import atomic_write
 from modfit.formats.csv_table import parse_table, read_text
-from modfit.formats.frames import STR_DTYPE
+from modfit.formats.info_columns import infer_text
 from modfit.formats.log import BehaviourLog, LogMeta
 from modfit.formats.validate import is_info
 
+if TYPE_CHECKING:
+    import pandas as pd
+
 MAGIC = "# modfit-log"
 VERSION = 1
-
-_INT_RE = re.compile(r"^[+-]?\d+$")
 
 
 def infer_text_column(s: pd.Series) -> pd.Series:
@@ -43,19 +43,13 @@ def infer_text_column(s: pd.Series) -> pd.Series:
     -------
     pandas.Series
         int64 (Int64 if some cells are empty) when every value is an integer
-        literal, float64 when every value is a number, strings otherwise.
+        literal, float64 when every value is a number, strings otherwise
+        (:func:`modfit.formats.info_columns.infer_text`).
     """
-    miss = s.isna().to_numpy()
-    present = s[~miss]
-    if len(present) == 0:
-        return pd.Series(np.nan, index=s.index, dtype="float64")
-    num = pd.to_numeric(present, errors="coerce")
-    if num.isna().any():
-        return s.astype(STR_DTYPE)
-    if present.str.match(_INT_RE).all():
-        ints = pd.to_numeric(s, errors="coerce")
-        return ints.astype("Int64") if miss.any() else ints.astype("int64")
-    return pd.to_numeric(s, errors="coerce").astype("float64")
+    from modfit.formats.frames import normalise_info
+
+    typed = normalise_info(infer_text(s.to_numpy(dtype=object, na_value=None)))
+    return typed.set_axis(s.index)
 
 
 def _read_header(f, path: str) -> LogMeta:
@@ -112,17 +106,18 @@ def read_csv_log(path: str | os.PathLike) -> BehaviourLog:
     if not rest.strip():
         raise LogFormatError(path, "expected a CSV header line after the metadata", row=3)
     table = parse_table(rest, path, first_line=3, what="table of steps")
-    df = table.frame
-    for name in df.columns:
-        if is_info(name):
-            df[name] = infer_text_column(df[name])
+    columns = {name: infer_text(cells) if is_info(name) else cells
+               for name, cells in table.cells.items()}
     return BehaviourLog(
-        df, meta, path=path, _row_lines=table.lines, _unit="line", _header_row=table.header_line
+        columns, meta, path=path, _row_lines=table.lines, _unit="line",
+        _header_row=table.header_line,
     )
 
 
 def _format_column(s: pd.Series) -> pd.Series:
     """Text of a column as it goes into the file (floats in shortest round-trip form)."""
+    import pandas as pd
+
     if pd.api.types.is_float_dtype(s.dtype):
         vals = s.to_numpy(dtype=np.float64, na_value=np.nan)
         text = np.array([repr(v) for v in vals.tolist()], dtype=object)
@@ -137,6 +132,8 @@ def log_to_csv_text(log: BehaviourLog) -> str:
     buf.write(f"{MAGIC} {VERSION}\n")
     buf.write("# " + json.dumps(log.meta.to_json_dict(), ensure_ascii=False, allow_nan=True))
     buf.write("\n")
+    import pandas as pd
+
     frame = pd.DataFrame({c: _format_column(log.steps[c]) for c in log.steps.columns})
     frame.to_csv(buf, index=False, na_rep="", lineterminator="\n")
     return buf.getvalue()

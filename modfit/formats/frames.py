@@ -65,7 +65,14 @@ def columns_from_frame(steps: pd.DataFrame) -> dict[str, np.ndarray | pd.Series]
 
 
 def normalise_info(values: np.ndarray | pd.Series) -> pd.Series:
-    """An ``info_`` column as kept in the table: text as strings, anything else as given."""
+    """An ``info_`` column as kept in the table: text as strings, anything else as given.
+
+    A masked integer array (``modfit.formats.info_columns``) becomes pandas'
+    nullable Int64.
+    """
+    if isinstance(values, np.ma.MaskedArray) and values.dtype.kind in "iu":
+        return pd.Series(pd.arrays.IntegerArray(values.data.astype(np.int64),
+                                                np.ma.getmaskarray(values).copy()))
     s = values if isinstance(values, pd.Series) else pd.Series(values)
     s = s.reset_index(drop=True)
     if isinstance(s.dtype, pd.StringDtype):

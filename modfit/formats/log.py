@@ -336,6 +336,8 @@ class BehaviourLog:
 
 
 def _take(values: Any, idx: np.ndarray) -> Any:
+    if isinstance(values, np.ndarray):  # masked arrays keep their mask
+        return values[idx]
     if hasattr(values, "iloc"):
         return values.iloc[idx].reset_index(drop=True)
     return np.asarray(values)[idx]

@@ -19,10 +19,9 @@ import os
 import struct
 import zlib
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 from mcap.decoder import DecoderFactory
 from mcap.exceptions import EndOfFile
 from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, Metadata, Schema
@@ -32,9 +31,12 @@ from mcap.writer import CompressionType, Writer
 from modfit.common import modfit_version
 from modfit.errors import LogFormatError
 from modfit.formats.atomic import atomic_write
-from modfit.formats.frames import STR_DTYPE
+from modfit.formats.info_columns import infer_json
 from modfit.formats.log import BehaviourLog, LogMeta
 from modfit.formats.validate import canonical_columns, is_info
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 PROFILE = "modfit"
 METADATA_NAME = "modfit"
@@ -95,6 +97,8 @@ _EPISODE_JSON_SCHEMA = {
 
 def _python_column(s: pd.Series) -> list:
     """Values of a column as JSON-ready Python objects, None where missing."""
+    import pandas as pd
+
     if pd.api.types.is_float_dtype(s.dtype):
         vals = s.to_numpy(dtype=np.float64, na_value=np.nan)
         out = vals.astype(object)
@@ -181,21 +185,6 @@ def write_mcap_log(log: BehaviourLog, path: str | os.PathLike, *, episodes: bool
 
 
 # --------------------------------------------------------------------------- reading
-def _infer_objects(values: list) -> pd.Series:
-    """Type an ``info_`` column from JSON values (None = missing)."""
-    present = [v for v in values if v is not None]
-    if not present:
-        return pd.Series(values, dtype="float64")
-    if all(isinstance(v, str) for v in present):
-        return pd.Series(values, dtype=object).astype(STR_DTYPE)
-    if all(isinstance(v, int) and not isinstance(v, bool) for v in present):
-        dtype = "Int64" if len(present) < len(values) else "int64"
-        return pd.Series(values, dtype=object).astype(dtype)
-    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in present):
-        return pd.Series([np.nan if v is None else float(v) for v in values], dtype="float64")
-    return pd.Series(values, dtype=object)
-
-
 class _Damage(Exception):
     """The file stops parsing at ``offset``: ``what`` says how (raised inside the reader only)."""
 
@@ -387,7 +376,7 @@ def read_mcap_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> 
     if not rows:
         raise LogFormatError(path, "no /steps messages; expected at least one step")
     _check_json_types(rows, meta, path)
-    return BehaviourLog(_frame(rows, columns, meta), meta, path=path, _unit=STEP_UNIT)
+    return BehaviourLog(_columns(rows, columns), meta, path=path, _unit=STEP_UNIT)
 
 
 _JSON_KINDS = {"str": (str,), "int": (int,), "float": (int, float)}
@@ -460,7 +449,8 @@ def _step_message(record, channels, schemas, decoders, factory) -> dict | _Bad |
     return msg
 
 
-def _frame(rows: list[dict], columns: Any, meta: LogMeta) -> pd.DataFrame:
+def _columns(rows: list[dict], columns: Any) -> dict[str, np.ndarray]:
+    """The steps' fields as columns: JSON values as objects, ``info_`` ones typed."""
     order: list[str] = list(columns) if isinstance(columns, list) else []
     seen = set(order)
     for r in rows:
@@ -471,5 +461,5 @@ def _frame(rows: list[dict], columns: Any, meta: LogMeta) -> pd.DataFrame:
     data = {}
     for c in order:
         values = [r.get(c) for r in rows]
-        data[c] = _infer_objects(values) if is_info(c) else pd.Series(values, dtype=object)
-    return pd.DataFrame(data, index=pd.RangeIndex(len(rows)))
+        data[c] = infer_json(values) if is_info(c) else np.fromiter(values, object, len(values))
+    return data

@@ -1,0 +1,82 @@
+"""The type of an ``info_`` column read from a file: integers, else numbers, else text.
+
+A file's ``info_`` cells arrive as text (CSV) or as JSON values (MCAP). The
+column they make is int64 when every value is an integer (a masked int64
+array when some cells are empty, which ``log.steps`` shows as pandas'
+nullable Int64), float64 when every value is a number, and text otherwise.
+Numpy only: reading a log needs no pandas.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+_INT_RE = re.compile(r"^[+-]?\d+$")
+_INT64_MAX = 2**63 - 1
+
+
+def _ints(values: Sequence[int | None]) -> np.ndarray | None:
+    """int64 (masked where None), or None if a value does not fit in int64."""
+    if any(v is not None and abs(v) > _INT64_MAX for v in values):
+        return None
+    missing = np.array([v is None for v in values], dtype=bool)
+    data = np.array([0 if v is None else v for v in values], dtype=np.int64)
+    return np.ma.MaskedArray(data, mask=missing) if missing.any() else data
+
+
+def _floats(values: Sequence[float | int | None]) -> np.ndarray:
+    return np.array([np.nan if v is None else float(v) for v in values], dtype=np.float64)
+
+
+def _text_number(cell: str) -> float | None:
+    if "_" in cell:
+        return None
+    try:
+        num = float(cell)
+    except ValueError:
+        return None
+    return None if num != num else num
+
+
+def infer_text(cells: Sequence[str | None] | np.ndarray) -> np.ndarray:
+    """Type a column of text cells (None where a cell is empty).
+
+    Returns
+    -------
+    numpy.ndarray
+        int64 when every present cell is an integer literal (a
+        ``numpy.ma.MaskedArray`` if some are empty), float64 when every one
+        is a number (NaN where empty), else an object array of the cells.
+        All cells empty: float64 NaN.
+    """
+    present = [c for c in cells if c is not None]
+    if not present:
+        return np.full(len(cells), np.nan)
+    if all(_INT_RE.match(c) for c in present):
+        ints = _ints([None if c is None else int(c) for c in cells])
+        if ints is not None:
+            return ints
+    numbers = [None if c is None else _text_number(c) for c in cells]
+    if any(v is None for v, c in zip(numbers, cells, strict=True) if c is not None):
+        return np.array(cells, dtype=object)
+    return _floats(numbers)
+
+
+def infer_json(values: Sequence[Any]) -> np.ndarray:
+    """Type a column of JSON values (None = missing), as :func:`infer_text` does text."""
+    present = [v for v in values if v is not None]
+    if not present:
+        return np.full(len(values), np.nan)
+    if all(isinstance(v, str) for v in present):
+        return np.array(values, dtype=object)
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in present):
+        ints = _ints(values)
+        if ints is not None:
+            return ints
+    if all(isinstance(v, int | float) and not isinstance(v, bool) for v in present):
+        return _floats(values)
+    return np.fromiter(values, object, len(values))
