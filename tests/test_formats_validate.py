@@ -304,3 +304,14 @@ def test_text_cells_that_are_numbers_are_accepted():
     cols["reward"] = np.array([repr(v) for v in df["reward"]], dtype=object)
     log = BehaviourLog(cols, SHARED)
     assert log.equals(BehaviourLog(df, SHARED))
+
+
+def test_integers_past_float_precision_are_read_exactly():
+    df = big_log(400)
+    cols = _as_columns(df)
+    big = 2**53 + 1  # a float64 would make it 2**53
+    for cells in (np.array([str(big + e) for e in df["episode"]], dtype=object),
+                  np.array([big + int(e) for e in df["episode"]], dtype=object)):
+        cols["episode"] = cells
+        episodes = BehaviourLog(cols, SHARED).steps["episode"]
+        assert episodes.iloc[0] == big and (episodes.to_numpy() - big == df["episode"]).all()

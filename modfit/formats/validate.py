@@ -145,9 +145,41 @@ def _parse_number(value: Any, integer: bool) -> float | int | None:
     return None if num != num else num
 
 
+def _numbers_at_once(present: np.ndarray) -> np.ndarray | None:
+    """Cells that are all Python ints, floats or number texts, as numbers in one numpy call.
+
+    None if some cell needs :func:`_parse_number` (another type, a text that
+    is not a number or is NaN, an underscore, which ``float`` would take, or
+    a magnitude past 2**53, where a float loses integers).
+    """
+    kinds = set(map(type, present))
+    if kinds <= {int}:
+        try:
+            return present.astype(np.int64)
+        except OverflowError:
+            return None
+    if not (kinds <= {int, float} or (kinds == {str} and "_" not in "".join(present))):
+        return None
+    try:
+        nums = present.astype(np.float64)
+    except ValueError:
+        return None
+    with np.errstate(invalid="ignore"):
+        if np.isnan(nums).any() or (np.abs(nums) >= 2.0**53).any():
+            return None
+    return nums
+
+
 def _numbers(values: np.ndarray, miss: np.ndarray, integer: bool, col: Column, ck: _Checker,
              what: str) -> np.ndarray:
     """Object cells as numbers: int64 where every one is a whole number in range, else float64."""
+    fast = _numbers_at_once(values[~miss])
+    if fast is not None:
+        if fast.dtype.kind == "i" and not miss.any():
+            return fast if integer else fast.astype(np.float64)
+        out = np.full(len(values), np.nan)
+        out[~miss] = fast
+        return out
     parsed = [None if m else _parse_number(v, integer) for v, m in zip(values, miss, strict=True)]
     bad = ck.first(np.fromiter((p is None for p in parsed), bool, len(parsed)) & ~miss)
     if bad is not None:
