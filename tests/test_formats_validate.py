@@ -283,6 +283,11 @@ def test_columns_and_frame_give_the_same_log():
         ("reward", "inf", "expected a finite number, found inf"),
         ("reward", "one", "expected a finite number, found 'one'"),
         ("subject", "", "expected a non-empty value"),
+        ("action", True, "expected an integer, found True"),  # pandas would read 1
+        ("reward", False, "expected a finite number, found False"),
+        ("episode", str(2**62), "expected an integer below 2**62"),
+        ("step", 2**63 - 1, "expected an integer below 2**62"),
+        ("step", "-1", "expected an integer >= 0, found -1"),
     ],
 )
 def test_text_cells_are_read_as_numbers_or_refused(column, cell, words):
@@ -292,6 +297,12 @@ def test_text_cells_are_read_as_numbers_or_refused(column, cell, words):
     cols[column][17] = cell
     with pytest.raises(LogFormatError) as info:
         BehaviourLog(cols, SHARED)
+    assert info.value.row == 17 and info.value.field == column, str(info.value)
+    assert words in str(info.value)
+    df[column] = df[column].astype(object)
+    df.loc[17, column] = cell
+    with pytest.raises(LogFormatError) as info:  # a DataFrame is read the same way
+        BehaviourLog(df, SHARED)
     assert info.value.row == 17 and info.value.field == column, str(info.value)
     assert words in str(info.value)
 

@@ -92,6 +92,11 @@ class _Checker:
         return int(hits[0]) if hits.size else None
 
 
+#: Integers at or past this are refused: a step or episode number near int64's
+#: limit would overflow the order checks' arithmetic.
+INT_LIMIT = 2**62
+
+
 def factorize(values: np.ndarray) -> tuple[np.ndarray, list]:
     """Codes by first appearance and the distinct values; None gets code -1.
 
@@ -186,7 +191,7 @@ def _numbers(values: np.ndarray, miss: np.ndarray, integer: bool, col: Column, c
         ck.fail(f"expected {what}, found {_show(values[bad])}", bad, col.name)
     whole = [p for p in parsed if isinstance(p, int)]
     if integer and len(whole) == len(parsed):
-        big = ck.first(np.fromiter((abs(p) >= 2**62 for p in whole), bool, len(whole)))
+        big = ck.first(np.fromiter((abs(p) >= INT_LIMIT for p in whole), bool, len(whole)))
         if big is not None:
             ck.fail(_range_msg(col, whole[big]), big, col.name)
         return np.array(whole, dtype=np.int64)
@@ -200,6 +205,9 @@ def _to_int(values: np.ndarray, col: Column, ck: _Checker) -> np.ndarray:
     if values.dtype.kind == "b":
         ck.fail(f"expected an integer, found {_show(values[0])}", 0, name)
     ints: np.ndarray
+    if values.dtype.kind == "u" and (values >= INT_LIMIT).any():
+        bad = int(np.flatnonzero(values >= INT_LIMIT)[0])
+        ck.fail(_range_msg(col, values[bad]), bad, name)
     if values.dtype.kind in "iu":
         ints = values.astype(np.int64)
     else:
@@ -214,7 +222,7 @@ def _to_int(values: np.ndarray, col: Column, ck: _Checker) -> np.ndarray:
             if bad is not None:
                 ck.fail(f"expected an integer, found {_show(values[bad])}", bad, name)
             with np.errstate(invalid="ignore"):
-                huge = ~miss & (np.abs(num) >= 2.0**62)
+                huge = ~miss & (np.abs(num) >= float(INT_LIMIT))
             bad = ck.first(huge)
             if bad is not None:
                 ck.fail(_range_msg(col, values[bad]), bad, name)
@@ -225,7 +233,7 @@ def _to_int(values: np.ndarray, col: Column, ck: _Checker) -> np.ndarray:
         bad = ck.first(miss)
         if bad is not None:
             ck.fail("expected an integer, found an empty value", bad, name)
-    lo_bad = ck.first(~miss & (ints < 0))
+    lo_bad = ck.first(~miss & ((ints < 0) | (ints >= INT_LIMIT)))
     if lo_bad is not None:
         ck.fail(_range_msg(col, ints[lo_bad]), lo_bad, name)
     if col.upper is not None:
@@ -239,7 +247,8 @@ def _to_int(values: np.ndarray, col: Column, ck: _Checker) -> np.ndarray:
 
 def _range_msg(col: Column, value: Any) -> str:
     if col.upper is None:
-        return f"expected an integer >= 0, found {value}"
+        bound = ">= 0" if float(value) < 0 else "below 2**62"
+        return f"expected an integer {bound}, found {value}"
     what = "states" if col.name.startswith("state_") else "actions"
     whose = f"module {col.module!r} has" if col.module else "the log has"
     return f"expected an integer in 0..{col.upper - 1} ({whose} {col.upper} {what}), found {value}"
