@@ -283,6 +283,8 @@ def test_columns_and_frame_give_the_same_log():
         ("reward", "inf", "expected a finite number, found inf"),
         ("reward", "one", "expected a finite number, found 'one'"),
         ("subject", "", "expected a non-empty value"),
+        ("action", "\u0661", "expected an integer, found '\u0661'"),  # Arabic-Indic one
+        ("reward", "\u0661.5", "expected a finite number"),
         ("action", True, "expected an integer, found True"),  # pandas would read 1
         ("reward", False, "expected a finite number, found False"),
         ("episode", str(2**62), "expected an integer below 2**62"),

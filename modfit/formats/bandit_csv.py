@@ -148,8 +148,11 @@ def _strip(cell: str | None) -> str:
 
 
 def _as_float(cell: str | None) -> float:
+    """A reward cell as a number, NaN if it is not one (no underscores, ASCII digits only)."""
+    if cell is None or "_" in cell or not cell.isascii():
+        return math.nan
     try:
-        return float(cell) if cell is not None and "_" not in cell else math.nan
+        return float(cell)
     except ValueError:
         return math.nan
 

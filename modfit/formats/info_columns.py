@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-_INT_RE = re.compile(r"^[+-]?\d+$")
+_INT_RE = re.compile(r"^[+-]?[0-9]+$")
 _INT64_MAX = 2**63 - 1
 
 
@@ -33,7 +33,7 @@ def _floats(values: Sequence[float | int | None]) -> np.ndarray:
 
 
 def _text_number(cell: str) -> float | None:
-    if "_" in cell:
+    if "_" in cell or not cell.isascii():  # float() would read "1_0" and Arabic-Indic digits
         return None
     try:
         num = float(cell)

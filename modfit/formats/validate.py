@@ -129,14 +129,18 @@ def _show(value: Any) -> str:
 
 
 def _parse_number(value: Any, integer: bool) -> float | int | None:
-    """A cell as a number, or None if it is not one (text is parsed as pandas would)."""
+    """A cell as a number, or None if it is not one.
+
+    Text is read as pandas reads it: ASCII digits only, no underscores, and
+    ``nan`` is not a number.
+    """
     if isinstance(value, bool | np.bool_):
         return None
     if isinstance(value, int | np.integer):
         return int(value)
     if isinstance(value, float | np.floating):
         return None if value != value else float(value)
-    if not isinstance(value, str) or "_" in value:
+    if not isinstance(value, str) or "_" in value or not value.isascii():
         return None
     if integer:
         try:
@@ -154,8 +158,9 @@ def _numbers_at_once(present: np.ndarray) -> np.ndarray | None:
     """Cells that are all Python ints, floats or number texts, as numbers in one numpy call.
 
     None if some cell needs :func:`_parse_number` (another type, a text that
-    is not a number or is NaN, an underscore, which ``float`` would take, or
-    a magnitude past 2**53, where a float loses integers).
+    is not a number or is NaN, an underscore or a non-ASCII digit, which
+    ``float`` would take, or a magnitude past 2**53, where a float loses
+    integers).
     """
     kinds = set(map(type, present))
     if kinds <= {int}:
@@ -163,7 +168,11 @@ def _numbers_at_once(present: np.ndarray) -> np.ndarray | None:
             return present.astype(np.int64)
         except OverflowError:
             return None
-    if not (kinds <= {int, float} or (kinds == {str} and "_" not in "".join(present))):
+    if kinds == {str}:
+        text = "".join(present)
+        if "_" in text or not text.isascii():
+            return None
+    elif not kinds <= {int, float}:
         return None
     try:
         nums = present.astype(np.float64)
