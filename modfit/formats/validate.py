@@ -214,9 +214,10 @@ def _to_int(values: np.ndarray, col: Column, ck: _Checker) -> np.ndarray:
     if values.dtype.kind == "b":
         ck.fail(f"expected an integer, found {_show(values[0])}", 0, name)
     ints: np.ndarray
-    if values.dtype.kind == "u" and (values >= INT_LIMIT).any():
-        bad = int(np.flatnonzero(values >= INT_LIMIT)[0])
-        ck.fail(_range_msg(col, values[bad]), bad, name)
+    if values.dtype.kind == "u":
+        past = ck.first(values >= INT_LIMIT)
+        if past is not None:
+            ck.fail(_range_msg(col, values[past]), past, name)
     if values.dtype.kind in "iu":
         ints = values.astype(np.int64)
     else:
