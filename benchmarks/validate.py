@@ -7,7 +7,10 @@ load):
 1. seconds to validate a 100 000-step, 10-subject log (``BehaviourLog(df, meta)``)
    and to build every subject's replay data, in ns per step;
 2. the same as a ratio to ``df.copy(deep=True)`` of the same frame (a floor no
-   validator can beat: it touches every value once).
+   validator can beat: it touches every value once);
+3. seconds to read the same log from a canonical CSV and from an MCAP file
+   (``read_log``, no pandas), and to build its DataFrame ``log.steps``
+   afterwards.
 
 (Was a wall-clock assertion in ``tests/test_formats_validate.py``: under 0.5 s
 each.)
@@ -16,12 +19,15 @@ each.)
 from __future__ import annotations
 
 import argparse
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from benchmarks.timing import best_of
 from modfit.agent.spec import ModuleSpec
+from modfit.formats import read_log, write_log
 from modfit.formats.log import BehaviourLog, LogMeta
 
 
@@ -71,6 +77,15 @@ def main() -> None:
           f"{t_valid / t_copy:.1f}x the copy")
     print(f"  replay data, all       : {t_replay:.3f} s ({1e9 * t_replay / n:.0f} ns/step), "
           f"{t_replay / t_copy:.1f}x the copy")
+    with tempfile.TemporaryDirectory() as tmp:
+        for suffix in (".csv", ".mcap"):
+            path = Path(tmp) / f"log{suffix}"
+            write_log(BehaviourLog(df, meta), path)
+            t_read = best_of(lambda p=path: read_log(p))
+            fresh = iter([read_log(path) for _ in range(3)])
+            t_frame = best_of(lambda f=fresh: next(f).steps)
+            print(f"  read {suffix:<5s}             : {t_read:.3f} s "
+                  f"({1e9 * t_read / n:.0f} ns/step); then log.steps {t_frame:.3f} s")
 
 
 if __name__ == "__main__":
