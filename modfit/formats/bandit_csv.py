@@ -17,7 +17,7 @@ from modfit.agent.spec import ModuleSpec, index_within_runs
 from modfit.errors import LogFormatError
 from modfit.formats.csv_table import read_table
 from modfit.formats.log import BehaviourLog, LogMeta
-from modfit.formats.validate import factorize
+from modfit.formats.validate import factorize, text_number
 
 ROLES = ("subject", "episode", "choice", "reward")
 REQUIRED_ROLES = ("subject", "choice", "reward")
@@ -148,13 +148,9 @@ def _strip(cell: str | None) -> str:
 
 
 def _as_float(cell: str | None) -> float:
-    """A reward cell as a number, NaN if it is not one (no underscores, ASCII digits only)."""
-    if cell is None or "_" in cell or not cell.isascii():
-        return math.nan
-    try:
-        return float(cell)
-    except ValueError:
-        return math.nan
+    """A reward cell as a number, NaN if it is not one (:func:`text_number`)."""
+    num = None if cell is None else text_number(cell)
+    return math.nan if num is None else num
 
 
 def _choice_codes(values: np.ndarray, path: str, name: str, notes: list[str], header: int):

@@ -15,7 +15,7 @@ from collections.abc import Mapping
 import numpy as np
 import pandas as pd
 
-from modfit.formats.validate import Column, is_info
+from modfit.formats.validate import Column, is_info, missing_cells
 
 try:  # pandas >= 2.3: the string dtype with NaN as its missing value (pandas 3's "str")
     STR_DTYPE = pd.StringDtype(na_value=np.nan)
@@ -26,10 +26,7 @@ __all__ = ["STR_DTYPE", "columns_from_frame", "frame_from_columns", "normalise_i
 
 
 def _missing(s: pd.Series) -> np.ndarray:
-    miss = s.isna().to_numpy(dtype=bool, copy=True)
-    if s.dtype == object or isinstance(s.dtype, pd.StringDtype):
-        miss |= (s.astype(object) == "").to_numpy(dtype=bool)
-    return miss
+    return missing_cells(s.to_numpy(dtype=object, na_value=None))
 
 
 def _series_values(s: pd.Series) -> np.ndarray:

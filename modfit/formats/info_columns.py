@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from modfit.formats.validate import text_number
+
 _INT_RE = re.compile(r"^[+-]?[0-9]+$")
 _INT64_MAX = 2**63 - 1
 
@@ -30,16 +32,6 @@ def _ints(values: Sequence[int | None]) -> np.ndarray | None:
 
 def _floats(values: Sequence[float | int | None]) -> np.ndarray:
     return np.array([np.nan if v is None else float(v) for v in values], dtype=np.float64)
-
-
-def _text_number(cell: str) -> float | None:
-    if "_" in cell or not cell.isascii():  # float() would read "1_0" and Arabic-Indic digits
-        return None
-    try:
-        num = float(cell)
-    except ValueError:
-        return None
-    return None if num != num else num
 
 
 def infer_text(cells: Sequence[str | None] | np.ndarray) -> np.ndarray:
@@ -60,7 +52,7 @@ def infer_text(cells: Sequence[str | None] | np.ndarray) -> np.ndarray:
         ints = _ints([None if c is None else int(c) for c in cells])
         if ints is not None:
             return ints
-    numbers = [None if c is None else _text_number(c) for c in cells]
+    numbers = [None if c is None else text_number(c) for c in cells]
     if any(v is None for v, c in zip(numbers, cells, strict=True) if c is not None):
         return np.array(cells, dtype=object)
     return _floats(numbers)

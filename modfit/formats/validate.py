@@ -113,7 +113,8 @@ def factorize(values: np.ndarray) -> tuple[np.ndarray, list]:
     return codes, list(table)
 
 
-def _missing(values: np.ndarray) -> np.ndarray:
+def missing_cells(values: np.ndarray) -> np.ndarray:
+    """Which cells are empty: None, NaN or "" (text and objects), NaN (floats)."""
     if values.dtype.kind == "f":
         return np.isnan(values)
     if values.dtype.kind in "US":
@@ -128,39 +129,45 @@ def _show(value: Any) -> str:
     return repr(value.item() if isinstance(value, np.generic) else value)
 
 
-def _parse_number(value: Any, integer: bool) -> float | int | None:
-    """A cell as a number, or None if it is not one.
+def text_number(text: str) -> float | None:
+    """A cell's text as a number, or None if it is not one, as pandas reads it.
 
-    Text is read as pandas reads it: ASCII digits only, no underscores, and
-    ``nan`` is not a number.
+    ASCII digits only and no underscores (``float`` would read ``"1_0"`` and
+    Arabic-Indic digits), and ``"nan"`` is not a number.
     """
+    if "_" in text or not text.isascii():
+        return None
+    try:
+        num = float(text)
+    except ValueError:
+        return None
+    return None if num != num else num
+
+
+def _parse_number(value: Any, integer: bool) -> float | int | None:
+    """A cell as a number, or None if it is not one (text: :func:`text_number`)."""
     if isinstance(value, bool | np.bool_):
         return None
     if isinstance(value, int | np.integer):
         return int(value)
     if isinstance(value, float | np.floating):
         return None if value != value else float(value)
-    if not isinstance(value, str) or "_" in value or not value.isascii():
+    if not isinstance(value, str):
         return None
-    if integer:
+    if integer and value.isascii() and "_" not in value:
         try:
             return int(value)
         except ValueError:
             pass
-    try:
-        num = float(value)
-    except ValueError:
-        return None
-    return None if num != num else num
+    return text_number(value)
 
 
 def _numbers_at_once(present: np.ndarray) -> np.ndarray | None:
     """Cells that are all Python ints, floats or number texts, as numbers in one numpy call.
 
-    None if some cell needs :func:`_parse_number` (another type, a text that
-    is not a number or is NaN, an underscore or a non-ASCII digit, which
-    ``float`` would take, or a magnitude past 2**53, where a float loses
-    integers).
+    None if some cell needs :func:`_parse_number`: another type, a text
+    :func:`text_number` refuses, or a magnitude past 2**53, where a float
+    loses integers.
     """
     kinds = set(map(type, present))
     if kinds <= {int}:
@@ -210,7 +217,7 @@ def _numbers(values: np.ndarray, miss: np.ndarray, integer: bool, col: Column, c
 def _to_int(values: np.ndarray, col: Column, ck: _Checker) -> np.ndarray:
     """int64; -1 where an optional cell is empty."""
     name = col.name
-    miss = _missing(values)
+    miss = missing_cells(values)
     if values.dtype.kind == "b":
         ck.fail(f"expected an integer, found {_show(values[0])}", 0, name)
     ints: np.ndarray
@@ -267,7 +274,7 @@ def _range_msg(col: Column, value: Any) -> str:
 def _to_float(values: np.ndarray, col: Column, ck: _Checker) -> np.ndarray:
     """float64; NaN where an optional cell is empty."""
     name = col.name
-    miss = _missing(values)
+    miss = missing_cells(values)
     if values.dtype.kind == "b":
         ck.fail(f"expected a number, found {_show(values[0])}", 0, name)
     if values.dtype.kind in "iuf":
@@ -286,7 +293,7 @@ def _to_float(values: np.ndarray, col: Column, ck: _Checker) -> np.ndarray:
 
 def _to_str(values: np.ndarray, col: Column, ck: _Checker) -> np.ndarray:
     """Objects: str, None where an optional cell is empty."""
-    miss = _missing(values)
+    miss = missing_cells(values)
     if col.nonempty:
         bad = ck.first(miss)
         if bad is not None:
