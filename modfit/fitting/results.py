@@ -275,6 +275,18 @@ def _csv_text(columns: Sequence[str], rows: Sequence[dict[str, Any]]) -> str:
     return buf.getvalue()
 
 
+def _fitted_column(name: str, doc: str) -> cached_property:
+    """A ``FitResult`` attribute: column ``name`` of the fitted subjects as a float Series."""
+
+    def get(self: FitResult) -> pd.Series:
+        column = self._fitted[name].astype(float)
+        column.name = name
+        return column
+
+    get.__doc__ = doc
+    return cached_property(get)
+
+
 class FitResult:
     """Fits of one model to a set of subjects.
 
@@ -404,35 +416,11 @@ class FitResult:
         bse.columns = list(self.free)
         return bse
 
-    def _column(self, name: str) -> pd.Series:
-        s = self._fitted[name].astype(float)
-        s.name = name
-        return s
-
-    @cached_property
-    def loglik_(self) -> pd.Series:
-        """Log-likelihood per fitted subject."""
-        return self._column("loglik")
-
-    @cached_property
-    def logpost_(self) -> pd.Series:
-        """Maximised objective per fitted subject."""
-        return self._column("logpost")
-
-    @cached_property
-    def aic_(self) -> pd.Series:
-        """AIC per fitted subject."""
-        return self._column("aic")
-
-    @cached_property
-    def bic_(self) -> pd.Series:
-        """BIC per fitted subject."""
-        return self._column("bic")
-
-    @cached_property
-    def lme_(self) -> pd.Series:
-        """Laplace log model evidence per fitted subject."""
-        return self._column("lme")
+    loglik_ = _fitted_column("loglik", "Log-likelihood per fitted subject.")
+    logpost_ = _fitted_column("logpost", "Maximised objective per fitted subject.")
+    aic_ = _fitted_column("aic", "AIC per fitted subject.")
+    bic_ = _fitted_column("bic", "BIC per fitted subject.")
+    lme_ = _fitted_column("lme", "Laplace log model evidence per fitted subject.")
 
     @property
     def n_subjects(self) -> int:
