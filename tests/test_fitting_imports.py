@@ -10,6 +10,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from benchmarks.likelihood import cli_code, write_bandit_csv  # pytest pythonpath "."
 from modfit.formats import BehaviourLog
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -24,10 +25,7 @@ def loaded_after(code: str) -> set[str]:
 
 
 def test_help_loads_no_heavy_library():
-    code = ("import contextlib, io\nfrom modfit.cli.main import main\n"
-            "with contextlib.redirect_stdout(io.StringIO()):\n"
-            "    try:\n        main(['--help'])\n    except SystemExit:\n        pass")
-    assert loaded_after(code) == set()
+    assert loaded_after(cli_code(["--help"])) == set()
 
 
 def test_import_modfit_is_light_and_fit_stays_the_function():
@@ -71,16 +69,12 @@ def test_convert_knows_every_readable_format():
 
 def test_plain_bandit_fit_job_loads_no_pandas(tmp_path):
     # issue 8's job, in small: read a plain bandit CSV, fit, summary, FITS.csv + sidecar
-    from benchmarks.likelihood import write_bandit_csv
-
     csv = tmp_path / "bandit.csv"
     write_bandit_csv(csv, n_subjects=3, n_blocks=2)
     args = ["fit", str(csv), "--task", "bandit", "--columns",
             "subject=subject,episode=block,choice=choice,reward=reward", "--starts", "2",
             "--no-progress", "--out", str(tmp_path / "fits.csv")]
-    code = ("import contextlib, io\nfrom modfit.cli.main import main\n"
-            f"with contextlib.redirect_stdout(io.StringIO()):\n    main({args!r})")
-    assert "pandas" not in loaded_after(code)
+    assert "pandas" not in loaded_after(cli_code(args))
     assert (tmp_path / "fits.csv").read_text().count("\n") == 4
 
 
@@ -95,7 +89,5 @@ def test_canonical_log_fit_loads_no_pandas(tmp_path, suffix):
     write_log(BehaviourLog(log.steps, log.meta), path)
     args = ["fit", str(path), "--model", "bandit", "--starts", "2", "--no-progress",
             "--out", str(tmp_path / "fits.csv")]
-    code = ("import contextlib, io\nfrom modfit.cli.main import main\n"
-            f"with contextlib.redirect_stdout(io.StringIO()):\n    main({args!r})")
-    assert "pandas" not in loaded_after(code)
+    assert "pandas" not in loaded_after(cli_code(args))
     assert (tmp_path / "fits.csv").read_text().count("\n") == 3
