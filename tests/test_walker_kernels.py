@@ -55,7 +55,7 @@ def _same_angle(a, b, tol=1e-12):
 
 def test_constants_and_parameter_order_agree():
     assert (ref.TARGET, ref.OBSTACLE) == (kw.TARGET, kw.OBSTACLE)
-    assert kw.N_PARAMS == 19 == len(mw._PARAMETERS)
+    assert kw.N_PARAMS == 20 == len(mw._PARAMETERS)
     for name in ("w_path", "lookahead", "w_target", "gamma_target", "w_obstacle",
                  "gamma_obstacle", "kappa", "rho", "lapse", "v_pref", "relax", "momentum",
                  "stop_dist", "speed_sd", "bend_slow", "plan_step", "lapse_scale", "switch",
@@ -317,6 +317,7 @@ def _turn_probs(th, d):
         o0, o1 = d.obj_ptr[t], d.obj_ptr[t + 1]
         U = ref.heading_utilities(th, mw.GRID, th[15], d.r[t], phi, d.obj_c[o0:o1],
                                   d.obj_phi[o0:o1], d.obj_kind[o0:o1], RADII)
+        U = ref.tempered(U, ref.inverse_temperature(th, d.ell[t]))
         out.append((d.ell[t], ref.turn_probabilities(U, 0.0)[d.act[t]]))
     return out
 
@@ -324,11 +325,11 @@ def _turn_probs(th, d):
 POINTS = {
     "defaults": {},
     "at lower bounds": dict(lapse=0.0, bend_slow=0.0, w_target=0.0, relax=0.0, rho=-0.5,
-                            plan_step=0.05),
+                            plan_step=0.05, temp_power=0.0),
     "near bounds": dict(gamma_target=0.002, gamma_obstacle=0.998, momentum=-0.9, rho=1.45,
                         relax=0.99, stop_dist=0.06, lookahead=5.9, kappa=400.0, lapse=0.98,
                         speed_sd=0.45, bend_slow=19.0, v_pref=1.45, plan_step=1.95,
-                        lapse_scale=9.9),
+                        lapse_scale=9.9, temp_power=3.9),
     "strong modules": dict(w_path=40.0, lookahead=0.8, w_target=30.0, gamma_target=0.3,
                            w_obstacle=25.0, gamma_obstacle=0.6, kappa=5.0, rho=0.9, lapse=0.02,
                            v_pref=0.25, relax=0.4, momentum=0.3, stop_dist=2.0, speed_sd=0.05,
@@ -418,6 +419,20 @@ def test_lapse_at_by_hand():
     for f in (kw.lapse_at, ref.lapse_at):
         assert f(th, 0.01, 0.05) == f(th, 0.05, 0.05) == pytest.approx(0.2)
         assert f(th, 0.05 + 0.1 * math.log(2.0), 0.05) == pytest.approx(0.1)
+
+
+def test_inverse_temperature_by_hand():
+    # temp_power 2: a 0.5 m step's utilities count 4x, a 0.125 m step's 1/4; the 0.25 m
+    # reference step's as they are; temp_power 0: every step's as they are
+    th = _theta(temp_power=2.0)
+    assert kw.inverse_temperature(th, 0.5) == pytest.approx((4.0, math.log(2.0)))
+    assert kw.inverse_temperature(th, 0.125) == pytest.approx((0.25, -math.log(2.0)))
+    assert kw.inverse_temperature(th, 0.25)[0] == ref.inverse_temperature(th, 0.25) == 1.0
+    assert ref.inverse_temperature(th, 0.5) == pytest.approx(4.0)
+    assert kw.inverse_temperature(_theta(temp_power=0.0), 0.07)[0] == 1.0
+    # two turns of utilities 0 and ln 3 at a 0.5 m step: softmax(4 U) = (1, 81) / 82
+    p = ref.turn_probabilities(ref.tempered([0.0, math.log(3.0)], 4.0), 0.0)
+    assert p == pytest.approx([1 / 82, 81 / 82])
 
 
 def test_speed_mean_by_hand():

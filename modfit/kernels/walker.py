@@ -13,7 +13,7 @@ Parameter vector ``theta`` (natural scale), in this order (:data:`PARAMS`)::
     0 w_path      1 lookahead   2 w_target   3 gamma_target  4 w_obstacle
     5 gamma_obstacle  6 kappa   7 rho        8 lapse         9 v_pref
     10 relax      11 momentum   12 stop_dist 13 speed_sd      14 bend_slow
-    15 plan_step  16 lapse_scale  17 switch      18 attend_temp
+    15 plan_step  16 lapse_scale  17 switch      18 attend_temp  19 temp_power
 
 ``switch`` and ``attend_temp`` drive the target module's attention (which
 target it pursues, :func:`target_choice`); the likelihood that uses them is
@@ -32,11 +32,14 @@ from numba import njit
 PARAMS = (
     "w_path", "lookahead", "w_target", "gamma_target", "w_obstacle", "gamma_obstacle",
     "kappa", "rho", "lapse", "v_pref", "relax", "momentum", "stop_dist", "speed_sd",
-    "bend_slow", "plan_step", "lapse_scale", "switch", "attend_temp",
+    "bend_slow", "plan_step", "lapse_scale", "switch", "attend_temp", "temp_power",
 )
 N_PARAMS = len(PARAMS)
 N_HEADING = 9  # dU columns: theta[0:8], then theta[15] (plan_step); theta[8] is the lapse
 TARGET, OBSTACLE = 0, 1
+TEMP_POWER = 19
+STEP_REF = 0.25
+"""Step length (m) at which the heading softmax's temperature is 1."""
 LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
 
@@ -277,6 +280,15 @@ def lapse_at(theta, ell, move_min):
     return theta[8] * math.exp(-max(ell - move_min, 0.0) / theta[16])
 
 
+@njit(cache=True)
+def inverse_temperature(theta, ell):
+    """``((ell / STEP_REF) ** temp_power, log(ell / STEP_REF))``: the heading utilities of a
+    step of length ``ell`` are multiplied by the first (the softmax's temperature is
+    ``(STEP_REF / ell) ** temp_power``: a longer step turns with less noise)."""
+    lr = math.log(max(ell, 1e-6) / STEP_REF)
+    return math.exp(theta[TEMP_POWER] * lr), lr
+
+
 @njit(cache=True, inline="always")
 def _exp_shifted(u):
     """``u <- exp(u - max(u))`` in place; returns the sum (the softmax's normaliser)."""
@@ -409,6 +421,7 @@ def walker_loglik(theta, grid, px, pz, h, r, ell, v, v2, s, d_end, act, moving, 
     A = grid.shape[0]
     T = px.shape[0]
     U = np.empty(A)
+    raw = np.empty(A)
     dU = np.empty((A, N_HEADING))
     mean_dU = np.empty(N_HEADING)
     for j in range(N_PARAMS):
@@ -431,8 +444,12 @@ def walker_loglik(theta, grid, px, pz, h, r, ell, v, v2, s, d_end, act, moving, 
         else:
             heading_utilities(theta, grid, theta[15], r[t], phi, obj_c[o0:o1], obj_phi[o0:o1],
                               obj_kind[o0:o1], o1 - o0, radii, U)
-        Z = _exp_shifted(U)
         k = act[t]
+        beta, log_ratio = inverse_temperature(theta, ell[t])
+        for a in range(A):
+            raw[a] = U[a]
+            U[a] *= beta
+        Z = _exp_shifted(U)
         p_k = U[k] / Z
         lapse = lapse_at(theta, ell[t], move_min)
         pm = (1.0 - lapse) * p_k + lapse / A
@@ -441,14 +458,17 @@ def walker_loglik(theta, grid, px, pz, h, r, ell, v, v2, s, d_end, act, moving, 
             continue
         for j in range(N_HEADING):
             mean_dU[j] = 0.0
+        mean_raw = 0.0
         for a in range(A):
             p_a = U[a] / Z
+            mean_raw += p_a * raw[a]
             for j in range(N_HEADING):
                 mean_dU[j] += p_a * dU[a, j]
-        scale = (1.0 - lapse) * p_k / pm
+        scale = (1.0 - lapse) * p_k / pm * beta
         for j in range(8):
             out_grad[j] += scale * (dU[k, j] - mean_dU[j])
         out_grad[15] += scale * (dU[k, 8] - mean_dU[8])
+        out_grad[TEMP_POWER] += scale * log_ratio * (raw[k] - mean_raw)
         dl = (1.0 / A - p_k) / pm
         excess = max(ell[t] - move_min, 0.0)
         out_grad[8] += dl * math.exp(-excess / theta[16])  # d lapse_t / d lapse
@@ -501,7 +521,8 @@ def walker_walk(theta, grid, x0, z0, h0, h_prev0, v0, v20, s0, targets, obstacle
 
     Each step draws (``sampled``) or takes the expectation of (otherwise) the
     next step length from the speed process, then the turn: the softmax over
-    ``grid`` of :func:`heading_utilities` (with the lapse when sampled: the
+    ``grid`` of :func:`heading_utilities` at the step length's
+    :func:`inverse_temperature` (with the lapse when sampled: the
     turn is drawn by inverse CDF from ``uniforms[t]``), or the circular mean of
     the turn distribution. Targets and obstacles whose disc a step touches are
     gone from then on. With ``stop_radius > 0`` the walk stops once within it
@@ -567,6 +588,7 @@ def walker_walk(theta, grid, x0, z0, h0, h_prev0, v0, v20, s0, targets, obstacle
         ell = mu + theta[13] * normals[t] if sampled else mu
         ell = max(ell, 0.0)
         r = wrap(h - h_prev)
+        beta, _ = inverse_temperature(theta, ell)
         nc = objects_in_view(x, z, h, targets, t_alive, fov, view_range, TARGET,
                              nearest and not attend, obj_c, obj_phi, obj_kind, obj_idx, 0)
         n = objects_in_view(x, z, h, obstacles, o_alive, fov, view_range, OBSTACLE, nearest,
@@ -593,6 +615,8 @@ def walker_walk(theta, grid, x0, z0, h0, h_prev0, v0, v20, s0, targets, obstacle
                                 False, e, unused, unused)
                     for a in range(A):
                         U[a] += w_t * e[a]
+                for a in range(A):
+                    U[a] *= beta
                 Z = _exp_shifted(U)
                 for a in range(A):
                     cx += wgt * U[a] / Z * math.cos(grid[a])
@@ -616,6 +640,8 @@ def walker_walk(theta, grid, x0, z0, h0, h_prev0, v0, v20, s0, targets, obstacle
                                 False, e, unused, unused)
                     for a in range(A):
                         U[a] += w_t * e[a]
+            for a in range(A):
+                U[a] *= beta
             Z = _exp_shifted(U)
             if sampled:
                 u = uniforms[t]

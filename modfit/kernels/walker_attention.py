@@ -21,10 +21,12 @@ from modfit.kernels.walker import (
     N_HEADING,
     N_PARAMS,
     TARGET,
+    TEMP_POWER,
     _exp_shifted,
     _utilities_and_grad,
     attention_prior,
     heading_utilities,
+    inverse_temperature,
     lapse_at,
     path_angle,
     speed_logpdf,
@@ -38,11 +40,17 @@ _HEADING_COLUMNS = (0, 1, 2, 3, 4, 5, 6, 7, 15)  # theta index of each dU column
 
 
 @njit(cache=True)
-def _turn_prob(U, k, lapse, want_grad, dU, col, out_grad_row, ell_excess, lapse_scale):
-    """``(1 - lapse) softmax(U)[k] + lapse / A`` (``U`` is overwritten); with ``want_grad`` its
-    derivatives in every parameter go to ``out_grad_row`` (``dU[a, c]``: ``U``'s in the
-    parameter ``col[c]``)."""
+def _turn_prob(U, k, lapse, want_grad, dU, col, out_grad_row, ell_excess, lapse_scale, beta,
+               log_ratio, raw):
+    """``(1 - lapse) softmax(beta U)[k] + lapse / A`` (``U`` is overwritten; ``beta``:
+    :func:`~modfit.kernels.walker.inverse_temperature`); with ``want_grad`` its derivatives in
+    every parameter go to ``out_grad_row`` (``dU[a, c]``: ``U``'s in the parameter
+    ``col[c]``; ``raw``: scratch of ``U``'s size)."""
     A = U.shape[0]
+    mean_raw = 0.0
+    for a in range(A):
+        raw[a] = U[a]
+        U[a] *= beta
     Z = _exp_shifted(U)
     p_k = U[k] / Z
     pm = (1.0 - lapse) * p_k + lapse / A
@@ -53,7 +61,10 @@ def _turn_prob(U, k, lapse, want_grad, dU, col, out_grad_row, ell_excess, lapse_
             mean = 0.0
             for a in range(A):
                 mean += U[a] / Z * dU[a, c]
-            out_grad_row[col[c]] += (1.0 - lapse) * p_k * (dU[k, c] - mean)
+            out_grad_row[col[c]] += (1.0 - lapse) * p_k * beta * (dU[k, c] - mean)
+        for a in range(A):
+            mean_raw += U[a] / Z * raw[a]
+        out_grad_row[TEMP_POWER] += (1.0 - lapse) * p_k * beta * log_ratio * (raw[k] - mean_raw)
         dl = 1.0 / A - p_k  # times the lapse's derivatives
         out_grad_row[8] += dl * math.exp(-ell_excess / lapse_scale)
         out_grad_row[16] += dl * lapse * ell_excess / (lapse_scale * lapse_scale)
@@ -98,6 +109,7 @@ def attention_loglik(theta, grid, px, pz, h, r, ell, v, v2, s, d_end, act, movin
     Ub = np.empty(A)
     dUb = np.zeros((A, N_HEADING))
     U = np.empty(A)
+    raw = np.empty(A)
     dU = np.empty((A, N_HEADING))
     e = np.empty(A)
     e_g = np.empty(A)
@@ -153,6 +165,7 @@ def attention_loglik(theta, grid, px, pz, h, r, ell, v, v2, s, d_end, act, movin
                                   obj_phi[ob:o1], obj_kind[ob:o1], o1 - ob, radii, Ub)
             lapse = lapse_at(theta, ell[t], move_min)
             excess = max(ell[t] - move_min, 0.0)
+            beta, log_ratio = inverse_temperature(theta, ell[t])
             for i in range(nc + 1):
                 m = idx[i]
                 U[:] = Ub
@@ -168,7 +181,7 @@ def attention_loglik(theta, grid, px, pz, h, r, ell, v, v2, s, d_end, act, movin
                             dU[a, 3] += theta[2] * e_g[a]
                             dU[a, 8] += theta[2] * e_s[a]
                 p[m] = _turn_prob(U, act[t], lapse, want_grad, dU, col, row, excess,
-                                  theta[16])
+                                  theta[16], beta, log_ratio, raw)
                 if want_grad:
                     dp[m, :] = row
         else:

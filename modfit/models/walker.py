@@ -17,7 +17,7 @@ falls to zero at the path's end and drops before bends::
 look-ahead point, below.)
 
 *Heading* - a turn ``a`` from a grid of 72 turns (5 degrees apart, relative
-to the heading) is drawn from ``(1 - l) softmax(U) + l / 72``, the lapse
+to the heading) is drawn from ``(1 - l) softmax(b U) + l / 72``, the lapse
 ``l = lapse exp(-(ell - MOVE_MIN) / lapse_scale)`` falling with the step length, and::
 
     U(a) = w_path cos(a - phi_path)                       path module
@@ -33,7 +33,9 @@ the walker's forward-only progress (a look-ahead over the coming waypoints):
 for a step much shorter than the look-ahead, the chapter's ``w gamma ** d(a)``
 toward that point is ``w gamma ** D |log gamma| step cos(a - phi_path)`` up to
 a constant, so its reward and discount enter only as one weight, ``w_path``.
-The temperature is fixed at 1 (weights are in its units). Headings of steps
+The softmax's temperature ``1 / b = (STEP_REF / ell) ** temp_power`` falls with the
+step length (weights are in its units at a ``STEP_REF`` = 0.25 m step): in the
+recordings a turn's spread falls as one over the step length. Headings of steps
 shorter than ``MOVE_MIN`` (standing, swaying) are not scored; their lengths are.
 
 *Attention* (``walkway-walker-attend``, the chapter's module activation one
@@ -107,6 +109,7 @@ SETTINGS = {
     "progress_jump_m": PROGRESS_JUMP,
     "start_window_m": START_WINDOW, "stop_radius_m": STOP_RADIUS,
     "target_radius_m": TARGET_RADIUS, "obstacle_radius_m": OBSTACLE_RADIUS,
+    "temperature_step_ref_m": kw.STEP_REF,
 }
 
 _PARAMETERS = (
@@ -141,6 +144,8 @@ _PARAMETERS = (
               "attention: chance per step that the target module chooses its target again"),
     Parameter("attend_temp", 0.01, 100.0, 1.0, "gamma(2, 1)",
               "attention: temperature of the softmax over the targets' values"),
+    Parameter("temp_power", 0.0, 4.0, 2.0, "gamma(4, 2)",
+              "the turn's softmax temperature is (0.25 m / step length) ** temp_power"),
 )
 ATTENTION_PARAMS = ("switch", "attend_temp")
 """Parameters of the target module's attention (unused by the nearest-target walker)."""

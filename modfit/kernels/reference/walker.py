@@ -19,7 +19,8 @@ TARGET, OBSTACLE = 0, 1
 
 (W_PATH, LOOKAHEAD, W_TARGET, GAMMA_TARGET, W_OBSTACLE, GAMMA_OBSTACLE, KAPPA, RHO, LAPSE,
  V_PREF, RELAX, MOMENTUM, STOP_DIST, SPEED_SD, BEND_SLOW, PLAN_STEP, LAPSE_SCALE, SWITCH,
- ATTEND_TEMP) = range(19)
+ ATTEND_TEMP, TEMP_POWER) = range(20)
+STEP_REF = 0.25
 
 
 def wrap(a: float) -> float:
@@ -173,6 +174,16 @@ def lapse_at(theta, ell, move_min):
     return theta[LAPSE] * math.exp(-max(ell - move_min, 0.0) / theta[LAPSE_SCALE])
 
 
+def inverse_temperature(theta, ell):
+    """``(ell / STEP_REF) ** temp_power``, the factor on a step's heading utilities."""
+    return (max(ell, 1e-6) / STEP_REF) ** theta[TEMP_POWER]
+
+
+def tempered(U, beta):
+    """The utilities ``U`` times ``beta``."""
+    return [beta * u for u in U]
+
+
 def turn_probabilities(U, lapse):
     """``(1 - lapse) softmax(U) + lapse / A``."""
     m = max(U)
@@ -189,8 +200,9 @@ def normal_logpdf(x, mu, sd):
 def walker_loglik(theta, grid, px, pz, h, r, ell, v, v2, s, d_end, act, moving, trial_of,
                   wp_ptr, wx, wz, wcum, obj_ptr, obj_c, obj_phi, obj_kind, radii, move_min):
     """``sum_t log Normal(ell_t; speed_mean_t, speed_sd)`` (``speed_mean`` at step ``t``'s
-    look-ahead angle) ``+ sum_{moving t} log[(1 - l_t) softmax(U_t)[act_t] + l_t / A]`` with
-    ``U_t`` after the planning step and ``l_t = lapse_at(ell_t)``."""
+    look-ahead angle) ``+ sum_{moving t} log[(1 - l_t) softmax(b_t U_t)[act_t] + l_t / A]``
+    with ``U_t`` after the planning step, ``b_t = inverse_temperature(ell_t)`` and
+    ``l_t = lapse_at(ell_t)``."""
     total = 0.0
     for t in range(len(px)):
         a0, a1 = wp_ptr[trial_of[t]], wp_ptr[trial_of[t] + 1]
@@ -204,6 +216,7 @@ def walker_loglik(theta, grid, px, pz, h, r, ell, v, v2, s, d_end, act, moving, 
         U = heading_utilities(theta, grid, theta[PLAN_STEP], r[t], phi, obj_c[o0:o1],
                               obj_phi[o0:o1], obj_kind[o0:o1], radii)
         lapse = lapse_at(theta, ell[t], move_min)
+        U = tempered(U, inverse_temperature(theta, ell[t]))
         total += math.log(turn_probabilities(U, lapse)[act[t]])
     return total
 
@@ -275,7 +288,8 @@ def walker_walk(theta, grid, x0, z0, h0, h_prev0, v0, v20, s0, targets, obstacle
     ``stop_radius > 0``) if within it of the path's last point or if the progress is within
     it of the path's end; the look-ahead angle; the step length
     ``max(speed_mean + speed_sd normal, 0)`` (``speed_mean`` alone if not ``sampled``); the
-    utilities of the objects in view after the planning step; the turn drawn by
+    utilities of the objects in view after the planning step, times the step's
+    :func:`inverse_temperature`; the turn drawn by
     :func:`sample_turn` with the step's :func:`lapse_at` (or the circular mean of
     ``(1 - l) softmax(U) + l / A``, which the lapse's uniform part does not move); the
     walker steps in the turned direction (its new heading if the step is at least
@@ -320,6 +334,7 @@ def walker_walk(theta, grid, x0, z0, h0, h_prev0, v0, v20, s0, targets, obstacle
         c2, phi2, kind2, _ = objects_in_view(x, z, h, obstacles, o_alive, fov, view_range,
                                              OBSTACLE, nearest)
         lapse = lapse_at(theta, ell, move_min)
+        beta = inverse_temperature(theta, ell)
         view = (theta, grid, wrap(h - h_prev), phi_path, (c, phi, kind), (c2, phi2, kind2), radii)
         if attend:
             q = target_choice(theta, c, radii[TARGET])
@@ -329,7 +344,8 @@ def walker_walk(theta, grid, x0, z0, h0, h_prev0, v0, v20, s0, targets, obstacle
             for i, key in enumerate(list(rows) + [None]):
                 if alpha[key] <= 0.0:
                     continue
-                p = turn_probabilities(_utilities(view, None if key is None else i), 0.0)
+                p = turn_probabilities(
+                    tempered(_utilities(view, None if key is None else i), beta), 0.0)
                 cx += alpha[key] * sum(pa * math.cos(a) for pa, a in zip(p, grid, strict=True))
                 sx += alpha[key] * sum(pa * math.sin(a) for pa, a in zip(p, grid, strict=True))
             turn = math.atan2(sx, cx)
@@ -344,9 +360,9 @@ def walker_walk(theta, grid, x0, z0, h0, h_prev0, v0, v20, s0, targets, obstacle
                             pick = i
                             break
                     att = rows[pick] if pick < len(rows) else None
-                U = _utilities(view, None if att is None else rows.index(att))
+                U = tempered(_utilities(view, None if att is None else rows.index(att)), beta)
             else:
-                U = _utilities(view, "all")
+                U = tempered(_utilities(view, "all"), beta)
             if sampled:
                 turn = float(grid[sample_turn(U, lapse, uniforms[t])])
             else:

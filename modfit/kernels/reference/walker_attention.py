@@ -16,11 +16,13 @@ from modfit.kernels.reference.walker import (
     TARGET,
     attention_prior,
     heading_utilities,
+    inverse_temperature,
     lapse_at,
     normal_logpdf,
     path_angle,
     speed_mean,
     target_choice,
+    tempered,
     turn_probabilities,
 )
 
@@ -61,6 +63,7 @@ def attention_loglik(theta, grid, px, pz, h, r, ell, v, v2, s, d_end, act, movin
             U = heading_utilities(theta, grid, theta[PLAN_STEP], r[t], phi,
                                   [obj_c[i] for i in use], [obj_phi[i] for i in use],
                                   [obj_kind[i] for i in use], radii)
+            U = tempered(U, inverse_temperature(theta, ell[t]))
             p[key] = turn_probabilities(U, lapse_at(theta, ell[t], move_min))[act[t]]
         L = sum(prior[key] * p[key] for key in prior)
         total += math.log(L)
