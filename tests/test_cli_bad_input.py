@@ -1,7 +1,7 @@
 """Every command refuses bad input in one line naming the file, exit status 2, --out kept.
 
-Anything a command did not expect also ends in one line (status 1) unless
-``--debug`` asks for the traceback.
+Anything a command did not expect is modfit's internal error, also one line
+(status 1) unless ``--debug`` asks for the traceback.
 """
 
 from __future__ import annotations
@@ -169,14 +169,15 @@ def _broken_write(*args, **kwargs):
     raise RuntimeError("the disk\nis on fire")
 
 
-def test_unexpected_exception_is_one_line_naming_the_input(tmp_path, capsys, logs, monkeypatch):
+def test_unexpected_exception_is_one_internal_error_line(tmp_path, capsys, logs, monkeypatch):
     import modfit.fitting.results as results
 
     monkeypatch.setattr(results.FitResult, "to_csv", _broken_write)
     out = tmp_path / "o.csv"
     err = refused(capsys, ["fit", str(logs["bandit"]), "--starts", "1", "--no-progress"], out,
                   logs["bandit"], "RuntimeError", "the disk is on fire", "--debug", code=1)
-    assert err.startswith("modfit fit: error:")
+    assert err.startswith("modfit fit: error: internal error of modfit while working on ")
+    assert "report it" in err and "did not expect this input" not in err
 
 
 @pytest.mark.parametrize("where", ["before", "after"])

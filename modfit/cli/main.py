@@ -3,9 +3,10 @@
 Each sub-command module exposes ``register(subparsers)``, which adds its parser
 and sets ``func`` (called with the parsed arguments, returning an exit code).
 Errors a user can fix (``modfit.errors.UserError``) are printed as one line,
-without a traceback, and exit with status 2. Any other exception is also
-printed as one line naming the command's input files (status 1); ``--debug``
-(before or after the sub-command) shows the traceback instead.
+without a traceback, and exit with status 2. Any other exception is an internal
+error of modfit, also printed as one line (status 1) that names the input files
+it was working on without blaming them; ``--debug`` (before or after the
+sub-command) shows the traceback instead.
 """
 
 from __future__ import annotations
@@ -71,13 +72,19 @@ def _inputs(args: argparse.Namespace) -> str:
 
 
 def _unexpected(args: argparse.Namespace, exc: BaseException) -> str:
-    """One line for an exception modfit did not expect: the inputs, the exception, a hint."""
+    """One line for an exception modfit did not expect: an internal error, what it was
+    working on, the exception, a hint.
+
+    Input modfit can check is refused with a :class:`~modfit.errors.UserError`, so
+    anything else is modfit's own failure (a bug, numba, the system), not the input's.
+    """
     where = _inputs(args)
     text = " ".join(str(exc).split()) or "(no message)"
     return (
-        f"modfit {args.command}: error: {where + ': ' if where else ''}unexpected "
-        f"{type(exc).__name__}: {text[:300]} (modfit did not expect this input; rerun with "
-        "--debug for the traceback and report it if the input looks right)"
+        f"modfit {args.command}: error: internal error of modfit"
+        f"{' while working on ' + where if where else ''}: {type(exc).__name__}: {text[:300]} "
+        "(modfit's own error, not a problem found in the input; rerun with --debug for the "
+        "traceback and please report it)"
     )
 
 
