@@ -51,6 +51,9 @@ kernels' reference (``reference/agent_grad.py``) is the reference likelihood
 run on dual numbers (``reference/dual.py``); it also serves ``agent_myopic``,
 whose kernels are further tested against ``agent_grad``'s.
 
+Every kernel is compiled with ``jit.njit``: numba's ``njit``, compiling in
+memory (with one notice) where numba can write no cache folder.
+
 numba's cache checks only the source file of the function it caches: after
 editing a kernel that others inline (``agent``, ``episode``,
 ``tasks.geometry``), delete the ``*.nbi``/``*.nbc`` files under this folder.

@@ -36,7 +36,6 @@ Order of one step (MODEL.md 2-5), the same in simulation and replay:
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from modfit.agent.config import (
     HP_ALPHA,
@@ -48,6 +47,7 @@ from modfit.agent.config import (
     HP_SIGMA_OBS2,
     HP_TAU,
 )
+from modfit.kernels.jit import njit
 
 CREDIT_FIXED, CREDIT_VARIANCE, CREDIT_NOISE, CREDIT_ORACLE, CREDIT_KALMAN = 0, 1, 2, 3, 4
 

@@ -44,7 +44,6 @@ Data layout (shared with :mod:`modfit.kernels.agent_myopic`; built by
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from modfit.agent.config import (
     HP_ALPHA,
@@ -58,6 +57,7 @@ from modfit.agent.config import (
     N_HP,
 )
 from modfit.agent.spec import ReplayData
+from modfit.kernels.jit import njit
 
 CREDIT_FIXED, CREDIT_VARIANCE, CREDIT_NOISE, CREDIT_ORACLE, CREDIT_KALMAN = 0, 1, 2, 3, 4
 

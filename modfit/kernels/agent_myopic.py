@@ -50,7 +50,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from modfit.agent.config import HP_ALPHA, HP_BETA, HP_Q0, HP_R0, HP_TAU
 from modfit.kernels.agent_grad import (
@@ -75,6 +74,7 @@ from modfit.kernels.choice_scores import (
     softplus_each,
     softplus_sum,
 )
+from modfit.kernels.jit import njit
 
 #: The kernels' variants (:func:`myopic_variant`): every softmax one module's over two
 #: actions; one module's over the same A > 2 actions; anything else (the exp table).

@@ -35,7 +35,8 @@ trick must not, which is why it is in functions of its own.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from modfit.kernels.jit import njit
 
 LOG2E = 1.4426950408889634
 #: ``ln 2`` split so that ``k * LN2_HI`` is exact for every ``|k| <= 1022``.

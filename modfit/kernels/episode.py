@@ -25,10 +25,10 @@ does) instead of its task module's reward.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from modfit.agent.config import HP_TAU
 from modfit.kernels.agent import act, learn_step, timeout_update
+from modfit.kernels.jit import njit
 
 SAME_MODULES, JOINT_MODULE = 0, 1
 

@@ -22,7 +22,8 @@ holds the discounts fixed can reuse them; ``expert_step_logp`` and
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from modfit.kernels.jit import njit
 
 
 @njit(cache=True, nogil=True)

@@ -34,9 +34,9 @@ kernel is in :mod:`modfit.kernels.reference.expert_grad`.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from modfit.kernels.expert import _logsumexp, table_utilities_at, utilities_at
+from modfit.kernels.jit import njit
 
 
 @njit(cache=True, nogil=True, inline="always")

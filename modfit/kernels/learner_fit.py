@@ -40,10 +40,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from modfit.kernels import agent_myopic
 from modfit.kernels.agent_grad import replay_loglik_grad
+from modfit.kernels.jit import njit
 
 #: Which kernel the objective calls.
 KERNEL_MYOPIC, KERNEL_REPLAY = 0, 1

@@ -27,7 +27,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from modfit.kernels.jit import njit
 
 PARAMS = (
     "w_path", "lookahead", "w_target", "gamma_target", "w_obstacle", "gamma_obstacle",

@@ -15,8 +15,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from modfit.kernels.jit import njit
 from modfit.kernels.walker import (
     N_HEADING,
     N_PARAMS,

@@ -14,9 +14,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from modfit.kernels.expert import expert_utilities
+from modfit.kernels.jit import njit
 from modfit.kernels.tasks.geometry import (
     nearest_object_kernel,
     nearest_path_kernel,

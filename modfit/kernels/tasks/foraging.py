@@ -10,9 +10,9 @@ object_module int64 [K] (their module indices), floats float64 [2] =
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from modfit.kernels.episode import episode_loop
+from modfit.kernels.jit import njit
 
 SIZE = 5
 N_CELLS = SIZE * SIZE

@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
+
+from modfit.kernels.jit import njit
 
 N_DIST_BINS = 21
 N_ANGLE_BINS = 21
@@ -82,7 +83,7 @@ del _a
 # ---------------------------------------------------------------------------
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def wrap_deg_scalar(a: float) -> float:
     """Wrap an angle in degrees to ``(-180, 180]``."""
     r = a + 180.0
@@ -92,7 +93,7 @@ def wrap_deg_scalar(a: float) -> float:
     return r
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _bin_scalar(v: float, edges: np.ndarray) -> int:
     k = 0
     for e in edges:
@@ -103,7 +104,7 @@ def _bin_scalar(v: float, edges: np.ndarray) -> int:
     return k
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def distance_bin_scalar(d_edge: float) -> int:
     """Distance bin (0..20) of one edge distance in metres; -1 for NaN."""
     if math.isnan(d_edge):
@@ -111,7 +112,7 @@ def distance_bin_scalar(d_edge: float) -> int:
     return _bin_scalar(d_edge, DIST_EDGES)
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def angle_bin_scalar(angle_deg: float, half_range: float = FOV_HALF_DEG) -> int:
     """Angle bin (0..20) of one signed angle; outside ``half_range`` clipped; -1 for NaN."""
     if math.isnan(angle_deg):
@@ -126,7 +127,7 @@ def angle_bin_scalar(angle_deg: float, half_range: float = FOV_HALF_DEG) -> int:
     return k
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def state_index_scalar(d_edge: float, angle_deg: float, half_range: float = FOV_HALF_DEG) -> int:
     """State index ``dist_bin * 21 + angle_bin``; :data:`ABSENT_STATE` for a NaN distance."""
     if math.isnan(d_edge):
@@ -138,7 +139,7 @@ def state_index_scalar(d_edge: float, angle_deg: float, half_range: float = FOV_
     return db * N_ANGLE_BINS + ab
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _rel_angle(x: float, z: float, heading_deg: float, tx: float, tz: float) -> float:
     dx = tx - x
     dz = tz - z
@@ -147,7 +148,7 @@ def _rel_angle(x: float, z: float, heading_deg: float, tx: float, tz: float) -> 
     return wrap_deg_scalar(math.degrees(math.atan2(dz, dx)) - heading_deg)
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def nearest_object_kernel(x, z, heading_deg, objects, alive, radius):
     """Nearest alive object: ``(index, d_edge, signed_angle_deg)``; ``(-1, nan, nan)`` if none."""
     best = -1
@@ -167,7 +168,7 @@ def nearest_object_kernel(x, z, heading_deg, objects, alive, radius):
     return best, d, _rel_angle(x, z, heading_deg, objects[best, 0], objects[best, 1])
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def nearest_path_kernel(x, z, heading_deg, waypoints, half_width, lookahead):
     """Nearest point on the polyline ``waypoints``.
 
@@ -236,7 +237,7 @@ def nearest_path_kernel(x, z, heading_deg, waypoints, half_width, lookahead):
     return best_seg, best_s, d, _rel_angle(x, z, heading_deg, tx, tz), tx, tz
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def segment_hits_kernel(x0, z0, x1, z1, objects, alive, radius):
     """Boolean [K]: alive objects whose disc of ``radius`` the segment p0->p1 touches."""
     k_n = objects.shape[0]

@@ -8,9 +8,9 @@ A cell index is ``row * 5 + col`` (row 0 is the north row).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from modfit.kernels.episode import episode_loop
+from modfit.kernels.jit import njit
 
 SIZE = 5
 #: Row and column change of the four moves, in action order N, E, S, W.

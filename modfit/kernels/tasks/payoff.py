@@ -9,9 +9,9 @@ bimanual task: two hands, offsets 0 and 2). Every module has the one state 0.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from modfit.kernels.episode import episode_loop
+from modfit.kernels.jit import njit
 
 RAW_STEP: tuple[tuple[str, str], ...] = ()
 

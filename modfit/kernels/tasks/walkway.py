@@ -12,9 +12,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from modfit.kernels.episode import episode_loop
+from modfit.kernels.jit import njit
 from modfit.kernels.tasks.geometry import (
     FOV_HALF_DEG,
     PATH_ANGLE_HALF_DEG,
