@@ -3,7 +3,8 @@
 With an empty numba cache a command spends 10-20 s compiling before it shows
 anything. :func:`compile_notice` prints one line on stderr when the first
 compilation starts and one at the end with the seconds it took; a later run,
-which loads the kernels from numba's cache, prints nothing.
+which loads the kernels from numba's cache, prints nothing. Where numba cannot
+cache them (:mod:`modfit.kernels.jit`) every run compiles, and the lines say so.
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ from collections.abc import Iterator
 from typing import TextIO
 
 from numba.core import event
+
+from modfit.kernels import jit
 
 
 class CompileListener(event.Listener):
@@ -28,9 +31,10 @@ class CompileListener(event.Listener):
     def on_start(self, event: event.Event) -> None:
         if self._depth == 0:
             if self.compiles == 0:
-                print(f"modfit {self.command}: compiling modfit's kernels (the first run only: "
-                      "later runs load them from numba's cache) ...", file=self.stream,
-                      flush=True)
+                why = ("in memory, as every run will: numba cannot cache them" if jit.uncached
+                       else "the first run only: later runs load them from numba's cache")
+                print(f"modfit {self.command}: compiling modfit's kernels ({why}) ...",
+                      file=self.stream, flush=True)
             self._started = time.perf_counter()
             self.compiles += 1
         self._depth += 1
@@ -48,6 +52,6 @@ def compile_notice(command: str, stream: TextIO | None = None) -> Iterator[Compi
     with event.install_listener("numba:compile", listener):
         yield listener
     if listener.compiles:
+        kept = "not cached" if jit.uncached else "they are cached for later runs"
         print(f"modfit {command}: compiled {listener.compiles} kernel(s) in "
-              f"{listener.seconds:.1f} s; they are cached for later runs", file=listener.stream,
-              flush=True)
+              f"{listener.seconds:.1f} s; {kept}", file=listener.stream, flush=True)
