@@ -330,6 +330,7 @@ def run(data_dir: Path, out_dir: Path, *, quick: bool = False, jobs: int = 1, se
                    for k in ("n", "path_ends_first")} for name in ("walker", "zhang")},
         "n_route_readings": int(2 * len(scores)),  # per model: two modes per row
         "errors": summary, "goal": goal, "goal_other": goal_other, "ppc": ppc,
+        "ppc_goal": sc.ppc_goal(ppc, conds),
         "figure_trials": {c: list(k) for c, (k, _) in shown.items()},
         "timings_s": timings,
     }

@@ -238,6 +238,18 @@ def render(res: dict) -> str:
         rows.append([c, "walks reaching the end", "1", _f(e["reached_end"]["model_mean"], 2),
                      ""])
     L.append(_table(["condition", "measure", "people", "walker", ""], rows) + "\n")
+    pg = res.get("ppc_goal")
+    if pg:
+        yn = {True: "yes", False: "no"}
+        L.append(f"Goal: the walks' distance to the centre line at most {pg['distance_ratio']}x "
+                 "the people's, and targets collected and obstacles touched within the people's "
+                 "mean ± 1 SD, in every condition.\n")
+        L.append(_table(
+            ["condition", "distance walker / people", "targets within", "obstacles within",
+             "met"],
+            [[c, f"{e['path_distance_ratio']:.2f}: {yn[e['path_distance']]}", yn[e["targets"]],
+              yn[e["obstacles"]], yn[e["met"]]] for c, e in pg["by_condition"].items()]) + "\n")
+        L.append(f"**The predictive check's goal is {'met' if pg['met'] else 'not met'}.**\n")
     L.append("## Figures\n")
     L.append("In the output folder. `routes.png`: one held-out trial per condition, the "
              "person's walk, the path, targets (blue) and obstacles (red), and from several "

@@ -332,3 +332,21 @@ def summarise_ppc(table: pd.DataFrame, conditions) -> dict:
                 "within": bool(math.isfinite(mm) and abs(mm - pm) <= psd)}
         out[c] = e
     return out
+
+
+def ppc_goal(ppc: dict, conditions, *, distance_ratio: float = 1.5) -> dict:
+    """Issue 19's predictive-check goal per condition: the walks' mean distance to the centre
+    line at most ``distance_ratio`` times the people's, and the walker's target and obstacle
+    counts within the people's mean +- 1 SD (over held-out trials)."""
+    out = {"distance_ratio": distance_ratio, "by_condition": {}}
+    for c in [c for c in conditions if c in ppc]:
+        m = ppc[c]["measures"]
+        d = m["path_distance"]
+        ratio = d["model_mean"] / d["person_mean"] if d["person_mean"] > 0 else math.inf
+        e = {"path_distance_ratio": ratio, "path_distance": bool(ratio <= distance_ratio),
+             "targets": m["targets"]["within"], "obstacles": m["obstacles"]["within"]}
+        e["met"] = e["path_distance"] and e["targets"] and e["obstacles"]
+        out["by_condition"][c] = e
+    out["met"] = bool(out["by_condition"]) and all(
+        e["met"] for e in out["by_condition"].values())
+    return out

@@ -111,6 +111,23 @@ def test_goal_needs_every_condition():
     assert sc.goal({"2": {"recent": {"none": per["none"]}}}, ["none"])["met"]
 
 
+def test_ppc_goal_reads_distance_as_a_ratio_and_counts_within_the_spread():
+    def m(person, sd, model):
+        return {"person_mean": person, "person_sd": sd, "model_mean": model,
+                "within": abs(model - person) <= sd}
+
+    ppc = {"none": {"measures": {"path_distance": m(0.2, 0.01, 0.29), "targets": m(2, 1, 2.5),
+                                 "obstacles": m(3, 2, 1.5)}},
+           "obst": {"measures": {"path_distance": m(0.2, 0.01, 0.31), "targets": m(1, 1, 1),
+                                 "obstacles": m(0, 0, 0.2)}}}
+    g = sc.ppc_goal(ppc, ["none", "obst", "targ"])
+    assert g["by_condition"]["none"]["path_distance_ratio"] == pytest.approx(1.45)
+    assert g["by_condition"]["none"]["met"]  # 1.45x the people's distance is within 1.5x
+    obst = g["by_condition"]["obst"]
+    assert not obst["path_distance"] and obst["targets"] and not obst["obstacles"]
+    assert not g["met"] and set(g["by_condition"]) == {"none", "obst"}
+
+
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
     if not VR.exists():
