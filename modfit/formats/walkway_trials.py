@@ -22,7 +22,7 @@ import numpy as np
 from modfit.errors import LogFormatError
 
 __all__ = ["PER_SAMPLE_FIELDS", "PER_TRIAL_FIELDS", "WalkwayTrial", "read_walkway_trials",
-           "trial_files", "trial_up_to"]
+           "trial_files", "trial_from_samples", "trial_up_to"]
 
 
 
@@ -111,7 +111,16 @@ def read_walkway_trial(file: str | Path) -> WalkwayTrial:
     task = int(m.group(3))
     if task not in CONDITIONS:
         raise LogFormatError(f, f"TASK {task} in the file name: expected 1, 2, 3 or 4")
-    samples = read_trial_samples(f)
+    return trial_from_samples(read_trial_samples(f), m.group(1), int(m.group(2)), task, f)
+
+
+def trial_from_samples(samples: list[tuple], subject: str, trial: int, task: int,
+                       file: Path) -> WalkwayTrial:
+    """A :class:`WalkwayTrial` of samples as :func:`~modfit.formats.walkway_vr.read_trial_samples`
+    gives them (``(line, t, x, z, heading_vr, targets, obstacles, waypoints)``, ``line``
+    1-based): the one place where the ``.data`` files and foreign recordings become trials."""
+    from modfit.formats.walkway_vr import CONDITIONS
+
     xy = np.array([[s[2], s[3]] for s in samples], dtype=float)
     heading = np.array([(90.0 - s[4] + 180.0) % 360.0 - 180.0 for s in samples])
     wp = np.ascontiguousarray(samples[0][7], dtype=float)
@@ -119,8 +128,8 @@ def read_walkway_trial(file: str | Path) -> WalkwayTrial:
     if rev:
         wp = np.ascontiguousarray(wp[::-1])
     return WalkwayTrial(
-        subject=m.group(1), trial=int(m.group(2)), task=task, condition=CONDITIONS[task][0],
-        file=f, lines=np.array([s[0] - 1 for s in samples], dtype=np.int64), xy=xy,
+        subject=str(subject), trial=int(trial), task=task, condition=CONDITIONS[task][0],
+        file=Path(file), lines=np.array([s[0] - 1 for s in samples], dtype=np.int64), xy=xy,
         heading=heading,
         targets=tuple(np.ascontiguousarray(s[5], dtype=float).reshape(-1, 2) for s in samples),
         obstacles=tuple(np.ascontiguousarray(s[6], dtype=float).reshape(-1, 2)

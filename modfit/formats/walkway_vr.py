@@ -49,6 +49,7 @@ __all__ = [
     "PATH_LOOKAHEAD",
     "read_walkway_vr",
     "turn_to_action",
+    "walkway_frame",
     "walkway_vr_frame",
 ]
 
@@ -221,7 +222,7 @@ def _read_trial(path: Path) -> dict:
 
 
 def _trial_rows(
-    path: Path,
+    samples: list[tuple],
     subject: str,
     episode: int,
     trial: int,
@@ -229,7 +230,6 @@ def _trial_rows(
     path_width: float,
     lookahead: float,
 ) -> tuple[dict, int]:
-    samples = _read_trial(path)["samples"]
     cond, active_mods = CONDITIONS[task]
     n = len(samples) - 1
     xs = np.array([s[2] for s in samples])
@@ -401,14 +401,45 @@ def walkway_vr_frame(
         if (subj, trial) in seen:
             raise LogFormatError(f, f"trial {trial} of subject {subj} also in {seen[subj, trial]}")
         seen[subj, trial] = f
+    return walkway_frame(
+        [(subj, trial, task, _read_trial(f)["samples"]) for subj, trial, task, f in parsed],
+        source=f"walkway-vr:{root}", path_width=path_width, path_lookahead=path_lookahead)
+
+
+def walkway_frame(
+    trials: list[tuple[str, int, int, list[tuple]]],
+    *,
+    source: str,
+    path_width: float = PATH_WIDTH,
+    path_lookahead: float = PATH_LOOKAHEAD,
+    settings: dict | None = None,
+    notes: tuple[str, ...] = (),
+) -> tuple[pd.DataFrame, dict]:
+    """The step table and LogMeta keyword arguments of trials given as samples.
+
+    Parameters
+    ----------
+    trials : list of (subject, trial, task, samples)
+        In subject and trial order; ``samples`` as :func:`read_trial_samples`
+        gives them (a foreign recording's are built the same way,
+        :mod:`modfit.formats.recording_log`).
+    source : str
+        The log's ``meta.source`` (``walkway-vr:FOLDER``, ``recording:FILE``).
+    path_width, path_lookahead : float
+        Path module geometry (see :func:`walkway_vr_frame`).
+    settings : dict, optional
+        More entries for ``meta.settings``.
+    notes : tuple of str
+        More notes, before the reader's own.
+    """
     parts = []
     episode: dict[str, int] = {}
     n_still = 0
     subj_facts: dict[str, dict] = {}
-    for subj, trial, task, f in parsed:
+    for subj, trial, task, samples in trials:
         ep = episode.get(subj, 0)
         episode[subj] = ep + 1
-        rows, k = _trial_rows(f, subj, ep, trial, task, path_width, path_lookahead)
+        rows, k = _trial_rows(samples, subj, ep, trial, task, path_width, path_lookahead)
         n_still += k
         parts.append(pd.DataFrame(rows))
         facts = subj_facts.setdefault(subj, {"trials": [], "conditions": []})
@@ -438,8 +469,10 @@ def walkway_vr_frame(
         "path_lookahead": float(path_lookahead),
         "conditions": {str(k): {"name": v[0], "active": list(v[1])} for k, v in CONDITIONS.items()},
         "n_states": N_STATES,
+        **(settings or {}),
     }
-    notes = (
+    all_notes = (
+        *notes,
         "Human data has no reward: the reward column is 0.0.",
         "The last sample of each trial has no next displacement and is not an observation "
         "(its position is the end of the trial's last step).",
@@ -455,9 +488,9 @@ def walkway_vr_frame(
         "modules": tuple(ModuleSpec(m, N_STATES, len(CANDIDATE_TURNS_DEG)) for m in MODULES),
         "shared_actions": True,
         "settings": settings,
-        "source": f"walkway-vr:{root}",
+        "source": source,
         "subjects": subj_facts,
-        "notes": notes,
+        "notes": all_notes,
     }
     return steps, meta
 

@@ -422,6 +422,8 @@ def _from_source(log, subject: str):
     from modfit.formats.walkway_trials import read_walkway_trials
 
     source = str(getattr(log.meta, "source", "") or "")
+    if source.startswith("recording:"):
+        return _from_recording(log, subject, source.split(":", 1)[1])
     if not source.startswith("walkway-vr:"):
         raise ModelSpecError(
             f"{log.path}: the walker model needs the recorded scenes (every object at every "
@@ -437,6 +439,28 @@ def _from_source(log, subject: str):
     missing = [t for t in wanted if (str(subject), t) not in trials]
     if missing:
         raise ModelSpecError(f"{root}: trials {missing} of subject {subject} are no longer there")
+    return [trials[(str(subject), t)] for t in wanted]
+
+
+def _from_recording(log, subject: str, path: str):
+    """The trials of ``subject`` behind a log read from a foreign recording through a map."""
+    from modfit.formats.recording_log import read_recording_trials
+
+    rec = (log.meta.settings or {}).get("recording") or {}
+    if not isinstance(rec, dict) or not rec.get("map"):
+        raise ModelSpecError(f"{log.path}: the log says it was read from the recording {path} "
+                             "but not through which map (settings.recording.map)")
+    rows = log.steps
+    mine = rows[rows["subject"].astype(str) == str(subject)]
+    if mine.empty:
+        raise ModelSpecError(f"{log.path}: subject {subject!r} has no steps")
+    wanted = sorted({int(t) for t in mine["info_trial"]})
+    trials = read_recording_trials(path, rec["map"],
+                                   allow_truncated=bool(rec.get("allow_truncated")),
+                                   subjects=[subject])
+    missing = [t for t in wanted if (str(subject), t) not in trials]
+    if missing:
+        raise ModelSpecError(f"{path}: trials {missing} of subject {subject} are no longer there")
     return [trials[(str(subject), t)] for t in wanted]
 
 
