@@ -39,19 +39,19 @@ def sample_times(n: int, every: int, rate: int) -> np.ndarray:
 
 def upsample(trial, every: int, rate: int):
     """The trial's poses at ``rate`` Hz, ``every`` ticks per ``.data`` sample: positions on
-    the straight line between two samples, headings along the shorter arc; the samples
-    themselves are among them (every ``every``-th pose)."""
+    the straight line in time between two samples, headings along the shorter arc (by the
+    interpolation :func:`modfit.formats.walkway_steps.step_stream` uses, so a sample time
+    on a tick gives the same number); the samples themselves are among them."""
     n = trial.n_samples
     j = np.arange((n - 1) * every + 1, dtype=np.int64)
     t = (j * 1_000_000_000 + rate // 2) // rate
-    k = np.minimum(j // every, n - 2)
-    f = (j - k * every) / every
-    xy = trial.xy[k] + f[:, None] * (trial.xy[k + 1] - trial.xy[k])
-    xy[j % every == 0] = trial.xy[j[j % every == 0] // every]
-    h0 = trial.heading[k]
-    dh = (trial.heading[k + 1] - h0 + 180.0) % 360.0 - 180.0
-    h = (h0 + f * dh + 180.0) % 360.0 - 180.0
-    h[j % every == 0] = trial.heading[j[j % every == 0] // every]
+    knot = t[::every]
+    xy = np.column_stack([np.interp(t.astype(float), knot.astype(float), trial.xy[:, k])
+                          for k in range(2)])
+    unwrapped = np.degrees(np.unwrap(np.radians(trial.heading)))
+    h = (np.interp(t.astype(float), knot.astype(float), unwrapped) + 180.0) % 360.0 - 180.0
+    xy[::every] = trial.xy
+    h[::every] = trial.heading
     return t, xy, h, np.minimum(j // every, n - 1)
 
 

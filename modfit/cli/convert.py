@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from modfit.cli.options import add_bandit_csv_options
+from modfit.cli.options import add_bandit_csv_options, add_map_option
 from modfit.errors import UserError
 
 #: The names of ``modfit.formats.detect.READ_FORMATS``, repeated here so that
@@ -21,7 +21,8 @@ def register(subparsers) -> None:
         help="convert a behaviour log to canonical CSV or MCAP",
         description=(
             "Read a behaviour log (canonical CSV or MCAP, bimanual CSV, a plain bandit CSV "
-            "with --from bandit-csv, a folder of walkway VR files) and write it as canonical "
+            "with --from bandit-csv, a folder of walkway VR files, a foreign MCAP recording "
+            "with --map) and write it as canonical "
             "CSV or MCAP, chosen by OUT's extension (.csv, .mcap). The output is written "
             "atomically."
         ),
@@ -37,10 +38,12 @@ def register(subparsers) -> None:
     )
     p.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
     add_bandit_csv_options(p)
+    add_map_option(p)
     p.add_argument(
         "--allow-truncated", action="store_true",
         help="MCAP input that ends early (cut off before its footer): keep the steps of its "
-        "complete chunks (with a note); a corrupted file of full length is still refused",
+        "complete chunks (with --map: the messages before the cut), with a note; a corrupted "
+        "file of full length is still refused",
     )
     p.set_defaults(func=run)
 
@@ -58,6 +61,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"{out} exists; pass --force to overwrite it")
     if not out.parent.exists():
         raise UserError(f"{out.parent} does not exist")
+    if args.map is not None:
+        return _convert_recording(args, out, out_format)
     bandit = args.columns is not None or args.arms is not None
     in_format = args.from_format or ("bandit-csv" if bandit else detect_format(args.input))
     if args.allow_truncated and in_format != "mcap":
@@ -70,5 +75,22 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"wrote {out} ({out_format}): {len(log)} steps, {n_sub} subject"
         f"{'' if n_sub == 1 else 's'}, from {args.input} ({in_format})"
+    )
+    return 0
+
+
+def _convert_recording(args: argparse.Namespace, out: Path, out_format: str) -> int:
+    """``modfit convert REC --map MAP.toml OUT``: a foreign recording through its map."""
+    from modfit.cli.options import read_input_log
+    from modfit.formats.detect import write_log
+
+    log = read_input_log(args.input, fmt=args.from_format, columns=args.columns,
+                         arms=args.arms, map_path=args.map,
+                         allow_truncated=args.allow_truncated)
+    write_log(log, out, format=out_format)
+    n_sub = len(log.subjects)
+    print(
+        f"wrote {out} ({out_format}): {len(log)} steps, {n_sub} subject"
+        f"{'' if n_sub == 1 else 's'}, from {args.input} through the map {args.map}"
     )
     return 0

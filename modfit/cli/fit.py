@@ -7,6 +7,7 @@ import warnings
 
 from modfit.cli.options import (
     add_bandit_csv_options,
+    add_map_option,
     output_path,
     parse_assignments,
     read_input_log,
@@ -19,8 +20,9 @@ def register(subparsers) -> None:
         "fit",
         help="fit a model to a behaviour log",
         description="Fit a model to every subject (and condition) of a behaviour log: "
-        "canonical CSV or MCAP, bimanual CSV, a plain bandit CSV (--columns) or a "
-        "walkway VR folder. Writes one row per subject and model, plus a JSON sidecar.",
+        "canonical CSV or MCAP, bimanual CSV, a plain bandit CSV (--columns), a "
+        "walkway VR folder, or a foreign MCAP recording (or folder of them) with --map. "
+        "Writes one row per subject and model, plus a JSON sidecar.",
     )
     p.add_argument("log", nargs="?", help="log file or folder")
     p.add_argument("--task", default=None, help="the log's task (checked; 'bandit' reads a "
@@ -31,6 +33,7 @@ def register(subparsers) -> None:
     p.add_argument("--list-models", action="store_true", help="list the models and exit")
     p.add_argument("--format", default=None, help="override format detection")
     add_bandit_csv_options(p)
+    add_map_option(p, allow_truncated=True)
     p.add_argument("--free", default=None, help="comma-separated parameters to estimate")
     p.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
                    help="hold a parameter at a value (repeatable)")
@@ -77,6 +80,14 @@ def register(subparsers) -> None:
 
 
 def _read(args):
+    if args.map is not None:
+        log = read_input_log(args.log, fmt=args.format, columns=args.columns, arms=args.arms,
+                             map_path=args.map, allow_truncated=args.allow_truncated)
+        if args.task and args.task != log.meta.task:
+            raise UserError(f"--task {args.task}: {args.log} holds a {log.meta.task!r} log")
+        return log
+    if args.allow_truncated:
+        raise UserError("--allow-truncated is for a recording read with --map")
     if args.task == "bandit" and (args.columns or args.arms or args.format == "bandit-csv"):
         return read_input_log(args.log, fmt="bandit-csv", columns=args.columns, arms=args.arms)
     if args.columns or args.arms:

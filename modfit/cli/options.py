@@ -77,13 +77,41 @@ def add_bandit_csv_options(p) -> None:
     p.add_argument("--arms", default=None, help=ARMS_HELP)
 
 
-def read_input_log(path, *, fmt: str | None = None, columns=None, arms=None, **options):
-    """The log at ``path``: a plain bandit CSV with ``columns``/``arms`` (or ``fmt``
-    ``bandit-csv``), any other format as detected (or ``fmt``). How a bandit CSV's labels
-    were coded and rows ordered is printed to stderr."""
+MAP_HELP = ("read IN, a foreign MCAP recording (ROS 2, Foxglove protobuf, JSON) or a folder "
+            "of them, through this map (TOML: which topics and field paths give what; "
+            "docs/log-format.md, 'Foreign recordings'; ROS 2 and protobuf need "
+            "modfit[recordings])")
+
+
+def add_map_option(p, allow_truncated: bool = False) -> None:
+    """``--map MAP.toml`` (and, where the command has none, ``--allow-truncated``)."""
+    p.add_argument("--map", metavar="MAP.toml", default=None, help=MAP_HELP)
+    if allow_truncated:
+        p.add_argument("--allow-truncated", action="store_true",
+                       help="with --map: a recording cut short (no MCAP footer) is read up to "
+                       "the cut (with a note) instead of refused")
+
+
+def read_input_log(path, *, fmt: str | None = None, columns=None, arms=None, map_path=None,
+                   **options):
+    """The log at ``path``: a foreign recording through ``map_path``, a plain bandit CSV with
+    ``columns``/``arms`` (or ``fmt`` ``bandit-csv``), any other format as detected (or
+    ``fmt``). How a bandit CSV's labels were coded and rows ordered is printed to stderr."""
     import sys
 
     from modfit.formats import read_log
+
+    if map_path is not None:
+        if columns is not None or arms is not None or fmt not in (None, "mcap"):
+            raise UserError("--map reads a foreign MCAP recording: drop --columns, --arms and "
+                            "--from/--format")
+        from modfit.formats.recording_log import read_recording
+
+        log = read_recording(path, map_path, allow_truncated=bool(options.get("allow_truncated")))
+        for note in log.meta.notes:
+            if "truncated" in note or "not steps" in note:
+                print(f"{path}: {note}", file=sys.stderr)
+        return log
 
     if columns is not None or arms is not None or fmt == "bandit-csv":
         if fmt not in (None, "bandit-csv"):

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from modfit.cli.options import add_bandit_csv_options
+from modfit.cli.options import add_bandit_csv_options, add_map_option
 from modfit.errors import UserError
 
 
@@ -20,6 +20,7 @@ def register(subparsers) -> None:
     p.add_argument("--model", default=None, help="model name (default: the one in FITS.csv)")
     p.add_argument("--format", default=None)
     add_bandit_csv_options(p)
+    add_map_option(p, allow_truncated=True)
     p.add_argument("--out", required=True, help="PREDICTIONS.csv (with --queries: R.csv)")
     p.add_argument("--force", action="store_true")
     routes = p.add_argument_group(
@@ -113,7 +114,10 @@ def run(args) -> int:
 
     out = output_path(args.out, args.force, suffixes=(".csv",))
     fits, task = read_fits(args.fits)
-    log = read_input_log(args.log, fmt=args.format, columns=args.columns, arms=args.arms)
+    if args.allow_truncated and args.map is None:
+        raise UserError("--allow-truncated is for a recording read with --map")
+    log = read_input_log(args.log, fmt=args.format, columns=args.columns, arms=args.arms,
+                         map_path=args.map, allow_truncated=args.allow_truncated)
     table = _warnings_to_stderr(
         lambda: predict(log, fits, model=args.model, source=args.fits, task=task))
     with atomic_write(out) as f:
@@ -131,6 +135,10 @@ def run_routes(args) -> int:
     from modfit.routes import RouteFallback, predict_routes
 
     out = output_path(args.out, args.force, suffixes=(".csv",))
+    if args.map is not None:
+        raise UserError("--queries reads a walkway VR folder; route prediction from a "
+                        "recording read with --map is not there yet (convert it, and use "
+                        "'modfit predict OUT.csv --fits' for per-step predictions)")
     if args.format not in (None, "walkway-vr"):
         raise UserError(f"--format {args.format}: route prediction (--queries) reads a walkway "
                         "VR folder (--format walkway-vr, or leave it out)")

@@ -115,6 +115,18 @@ def read_bandit_csv(
     if len(order_roles) > 1:
         raise LogFormatError("--columns", "trial= and time= both order the rows: give one")
     table = read_table(path, what="bandit CSV")
+    return bandit_log(table, path, mapping, arms, source=f"bandit-csv:{path}")
+
+
+def bandit_log(table, path: str, mapping: dict[str, str], arms, *, source: str,
+               settings: dict | None = None, notes: tuple[str, ...] = ()) -> BehaviourLog:
+    """The one-module bandit log of a table of cells (a CSV's, or a recording's messages).
+
+    ``table`` is a :class:`~modfit.formats.csv_table.CsvTable` (cells as text,
+    ``lines`` naming each row in errors); ``mapping`` and ``arms`` as
+    :func:`parse_columns` and :func:`parse_arms` give them.
+    """
+    order_roles = [r for r in ORDER_ROLES if r in mapping]
     cells, lines = table.cells, table.lines
     missing = [f"{r}={c}" for r, c in mapping.items() if c not in cells]
     if missing:
@@ -133,14 +145,14 @@ def read_bandit_csv(
             raise LogFormatError(
                 path, f"empty {role} value", row=int(lines[empty[0]]), field=col
             )
-    notes: list[str] = []
+    notes_: list[str] = list(notes)
     if order_roles:
-        perm = _row_order(cells, lines, mapping, order_roles[0], path, notes)
+        perm = _row_order(cells, lines, mapping, order_roles[0], path, notes_)
         cells = {k: v[perm] for k, v in cells.items()}
         lines = lines[perm]
         raw = {role: v[perm] for role, v in raw.items()}
     subject = np.array([str(v) for v in cells[mapping["subject"]]], dtype=object)
-    codes, labels = _choice_codes(raw["choice"], path, mapping["choice"], notes,
+    codes, labels = _choice_codes(raw["choice"], path, mapping["choice"], notes_,
                                   table.header_line, lines, arms)
     reward = np.array([_as_float(v) for v in cells[mapping["reward"]]], dtype=np.float64)
     bad = np.flatnonzero(~np.isfinite(reward))
@@ -187,9 +199,10 @@ def read_bandit_csv(
         task="bandit",
         modules=(ModuleSpec("choice", 1, len(labels)),),
         shared_actions=True,
-        settings={"columns": mapping, "choice_labels": [str(x) for x in labels]},
-        source=f"bandit-csv:{path}",
-        notes=tuple(notes),
+        settings={"columns": mapping, "choice_labels": [str(x) for x in labels],
+                  **(settings or {})},
+        source=source,
+        notes=tuple(notes_),
     )
     return BehaviourLog(steps, meta, path=path)
 

@@ -296,7 +296,9 @@ def read_mcap_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> 
                         raise LogFormatError(
                             path,
                             f"an MCAP file but not a modfit log: profile {record.profile!r}, "
-                            f"expected {PROFILE!r}",
+                            f"expected {PROFILE!r}; a recording of another program is read "
+                            "through a map: --map MAP.toml (docs/log-format.md, 'Foreign "
+                            "recordings')",
                         )
                 elif isinstance(record, Metadata) and record.name == METADATA_NAME:
                     meta_raw = dict(record.metadata)
@@ -342,7 +344,9 @@ def read_mcap_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> 
                 f"read); expected an MCAP footer (the file ends early, at byte {size})",
             )
         raise LogFormatError(
-            path, f"an MCAP file but not a modfit log: no {METADATA_NAME!r} metadata record"
+            path, f"an MCAP file but not a modfit log: no {METADATA_NAME!r} metadata record; "
+            "a recording of another program is read through a map: --map MAP.toml "
+            "(docs/log-format.md, 'Foreign recordings')"
         )
     try:
         fields = {k: json.loads(v) for k, v in meta_raw.items()}
