@@ -270,10 +270,10 @@ TRIAL_SCHEMA = {"title": "lab.Trial", "type": "object",
 class _Json:
     """An MCAP file of JSON messages, with a JSON schema per topic."""
 
-    def __init__(self, f, schemas: dict):
+    def __init__(self, f, schemas: dict, chunk_size: int = 1024 * 1024):
         from mcap.writer import Writer
 
-        self.w = Writer(f)
+        self.w = Writer(f, chunk_size=chunk_size)
         self.w.start(profile="", library="modfit tests")
         self.ch = {}
         for topic, schema in schemas.items():

@@ -17,6 +17,12 @@ from modfit.errors import LogFormatError
 from modfit.formats.csv_table import CsvTable
 from modfit.formats.foreign_mcap import PathError, as_number, get_path
 from modfit.formats.recording_map import ChoiceMap
+from modfit.formats.recording_source import (
+    label_value,
+    message_times,
+    open_recording,
+    recording_files,
+)
 
 __all__ = ["choice_log"]
 
@@ -33,15 +39,13 @@ def _cell(value, what: str) -> str:
 
 
 def _rows(path, m: ChoiceMap, allow_truncated: bool) -> tuple[dict[str, list[str]], list[str]]:
-    from modfit.formats.recording_log import _label, _open, _times
-
-    rec = _open(path, m, allow_truncated)
+    rec = open_recording(path, m, allow_truncated)
     role = m.choices
     msgs = rec.topics[role.topic].messages
     if not msgs:
         raise LogFormatError(path, f"no messages on the choices topic {role.topic!r}",
                              field="choices.topic")
-    times = _times(rec, role)
+    times = message_times(rec, role)
     cells: dict[str, list[str]] = {"subject": [], **{k: [] for k in role.fields}}
     for k, msg in enumerate(msgs):
         for name, fpath in role.fields.items():
@@ -55,7 +59,7 @@ def _rows(path, m: ChoiceMap, allow_truncated: bool) -> tuple[dict[str, list[str
                 raise LogFormatError(path, str(exc), row=k, field=fpath,
                                      unit=f"topic {role.topic!r} message") from None
         src = m.labels["subject"]
-        cells["subject"].append(_label(rec, src, int(times[k]) if src.topic else None,
+        cells["subject"].append(label_value(rec, src, int(times[k]) if src.topic else None,
                                        f"message {k}"))
     notes = [f"{path}: {rec.truncated}"] if rec.truncated else []
     return cells, notes
@@ -64,8 +68,6 @@ def _rows(path, m: ChoiceMap, allow_truncated: bool) -> tuple[dict[str, list[str
 def choice_log(path, m: ChoiceMap, allow_truncated: bool, settings: dict):
     """The bandit log of a choice recording (or a folder of them) read through map ``m``."""
     from modfit.formats.bandit_csv import bandit_log
-    from modfit.formats.recording_log import recording_files
-
     all_cells: dict[str, list[str]] = {}
     lines: list[int] = []
     notes: list[str] = []

@@ -411,10 +411,10 @@ def _choice(top: _Table, path: Path) -> ChoiceMap:
             raise c.error(f"{arms_raw}: a bandit needs at least two arms", "arms")
         arms = arms_raw
     elif isinstance(arms_raw, list):
-        labels = tuple(str(x) for x in arms_raw)
-        if len(labels) < 2 or len(set(labels)) < len(labels):
+        names = tuple(str(x) for x in arms_raw)
+        if len(names) < 2 or len(set(names)) < len(names):
             raise c.error("expected two or more distinct labels, in code order", "arms")
-        arms = labels
+        arms = names
     c.done()
     lt = top.table("labels")
     labels = _labels(lt, LABELS_CHOICE, path)
