@@ -264,3 +264,20 @@ def test_a_choice_task_recording_is_a_bandit_log(tmp_path):
                        r"'feedback.points': feedback.points: expected a number, found "
                        + json.dumps("lots")):
         read_recording(bad, tmp_path / "map.toml")
+
+
+def test_the_speed_rule_cuts_the_standing_before_and_after():
+    import numpy as np
+
+    from modfit.formats.recording_map import StepRule
+    from modfit.formats.walkway_steps import PoseStream, step_stream
+
+    x = np.r_[np.zeros(5), np.arange(1, 11) * 0.1, np.full(5, 1.0)]  # stand, walk 1 m/s, stand
+    t = np.arange(len(x), dtype=np.int64) * 100_000_000
+    pose = PoseStream(t, np.column_stack([x, np.zeros_like(x)]), np.zeros_like(x))
+    s = step_stream(StepRule("speed", dt=0.1, min_speed=0.5), pose, {})
+    assert s.xy[:, 0].tolist() == pytest.approx(np.arange(11) * 0.1)
+    assert step_stream(StepRule("native"), pose, {}).times.tolist() == t.tolist()
+    half = step_stream(StepRule("resample", dt=0.05), pose, {})
+    assert len(half.times) == 2 * len(t) - 1
+    assert half.xy[11, 0] == pytest.approx(0.15)  # at 0.55 s, half way from 0.1 m to 0.2 m
