@@ -116,8 +116,9 @@ def run(args) -> int:
     fits, task = read_fits(args.fits)
     if args.allow_truncated and args.map is None:
         raise UserError("--allow-truncated is for a recording read with --map")
+    cut = {"allow_truncated": True} if args.allow_truncated else {}  # only with --map
     log = read_input_log(args.log, fmt=args.format, columns=args.columns, arms=args.arms,
-                         map_path=args.map, allow_truncated=args.allow_truncated)
+                         map_path=args.map, **cut)
     table = _warnings_to_stderr(
         lambda: predict(log, fits, model=args.model, source=args.fits, task=task))
     with atomic_write(out) as f:
