@@ -27,13 +27,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from modfit.errors import LogFormatError, UserError
-from modfit.formats.mcap_log import (
-    MAGIC,
-    JsonDecoderFactory,
-    _check_summary,
-    _Damage,
-    _McapScan,
-)
+from modfit.formats.mcap_log import JsonDecoderFactory, _Damage, scan_mcap
 
 __all__ = ["EXTRA", "Recording", "TopicMessages", "get_path", "read_topics"]
 
@@ -140,70 +134,52 @@ def read_topics(path: str | os.PathLike, topics: Iterable[str], *,
     decoders: dict[int, Callable[[bytes], Any]] = {}
     factories: dict = {}
     metadata: dict[str, dict[str, str]] = {}
-    footer = False
-    damage: _Damage | None = None
-    size = os.path.getsize(path)
-    n_read = 0
-    with open(path, "rb") as f:
-        head = f.read(len(MAGIC))
-        if head != MAGIC:
-            raise LogFormatError(
-                path, f"not an MCAP file: expected the MCAP magic bytes, found {head[:8]!r}")
-        f.seek(max(size - len(MAGIC), 0))
-        ends_with_magic = size >= 2 * len(MAGIC) and f.read(len(MAGIC)) == MAGIC
-        f.seek(0)
-        try:
-            for record, offset, chunk in _McapScan(f, size):
-                kind = type(record).__name__
-                if kind == "Schema":
-                    schemas[record.id] = record
-                elif kind == "Channel":
-                    channels[record.id] = record
-                elif kind == "Metadata":
-                    metadata[record.name] = dict(record.metadata)
-                elif kind == "Message":
-                    ch = channels.get(record.channel_id)
-                    if ch is None:
-                        raise _Damage(f"a message on channel {record.channel_id}, which was "
-                                      "never declared", offset, chunk, content=True)
-                    if ch.topic not in wanted:
-                        continue
-                    dec = decoders.get(ch.id)
-                    if dec is None:
-                        dec = _decoder(ch, schemas.get(ch.schema_id), path, factories)
-                        decoders[ch.id] = dec
-                    tm = out[ch.topic]
-                    try:
-                        msg = dec(record.data)
-                    except Exception as exc:
-                        text = " ".join(str(exc).split())[:160]
-                        raise LogFormatError(
-                            path, f"does not decode ({type(exc).__name__}: {text})",
-                            row=len(tm.messages), unit=f"topic {ch.topic!r} message") from None
-                    if not tm.schema:
-                        s = schemas.get(ch.schema_id)
-                        tm.schema = s.name if s is not None else ""
-                    tm.messages.append(msg)
-                    tm.log_time.append(int(record.log_time))
-                    tm.publish_time.append(int(record.publish_time))
-                    n_read += 1
-                elif kind == "Footer":
-                    footer = True
-                    if ends_with_magic:
-                        _check_summary(f, record, offset, size)
-        except _Damage as exc:
-            damage = exc
-    truncated = damage is not None or not footer
-    if truncated and (ends_with_magic or (damage is not None and damage.content)):
-        why = damage.what if damage is not None else "no footer record"
-        where = damage.where() if damage is not None else f"byte offset {size}"
+
+    def visit(record, offset: int, chunk: int | None) -> None:
+        kind = type(record).__name__
+        if kind == "Schema":
+            schemas[record.id] = record
+        elif kind == "Channel":
+            channels[record.id] = record
+        elif kind == "Metadata":
+            metadata[record.name] = dict(record.metadata)
+        elif kind == "Message":
+            ch = channels.get(record.channel_id)
+            if ch is None:
+                raise _Damage(f"a message on channel {record.channel_id}, which was "
+                              "never declared", offset, chunk, content=True)
+            if ch.topic not in wanted:
+                return
+            dec = decoders.get(ch.id)
+            if dec is None:
+                dec = _decoder(ch, schemas.get(ch.schema_id), path, factories)
+                decoders[ch.id] = dec
+            tm = out[ch.topic]
+            try:
+                msg = dec(record.data)
+            except Exception as exc:
+                text = " ".join(str(exc).split())[:160]
+                raise LogFormatError(
+                    path, f"does not decode ({type(exc).__name__}: {text})",
+                    row=len(tm.messages), unit=f"topic {ch.topic!r} message") from None
+            if not tm.schema:
+                s = schemas.get(ch.schema_id)
+                tm.schema = s.name if s is not None else ""
+            tm.messages.append(msg)
+            tm.log_time.append(int(record.log_time))
+            tm.publish_time.append(int(record.publish_time))
+
+    end = scan_mcap(path, visit)
+    if end.corrupted:
+        where, why = end.where_why()
         raise LogFormatError(
             path, f"corrupted at {where}: {why}; the file has its full length (it ends with "
             "the MCAP magic bytes), so bytes inside it were changed; restore it from a copy")
     cut = None
-    if truncated:
-        detail = f" ({damage.what})" if damage is not None else ""
-        cut = (f"truncated: the file ends early, at byte {size}, without an MCAP footer"
+    if end.truncated:
+        n_read = sum(len(tm.messages) for tm in out.values())
+        detail = f" ({end.damage.what})" if end.damage is not None else ""
+        cut = (f"truncated: the file ends early, at byte {end.size}, without an MCAP footer"
                f"{detail}; {n_read} messages of the mapped topics read before the cut")
         if not allow_truncated:
             raise LogFormatError(

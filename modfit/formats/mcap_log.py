@@ -244,6 +244,67 @@ class _McapScan:
                 yield record, offset, None
 
 
+@dataclasses.dataclass(frozen=True)
+class ScanEnd:
+    """How a scan of an MCAP file (:func:`scan_mcap`) ended."""
+
+    size: int
+    ends_with_magic: bool  # the file has its full length
+    footer: bool  # the footer record was reached
+    damage: _Damage | None  # where the records stopped parsing, or a message was wrong
+
+    @property
+    def truncated(self) -> bool:
+        return self.damage is not None or not self.footer
+
+    @property
+    def corrupted(self) -> bool:
+        """Cut short although the file has its full length, or a message is wrong: damage that
+        ``allow_truncated`` does not excuse."""
+        return self.truncated and (self.ends_with_magic
+                                   or (self.damage is not None and self.damage.content))
+
+    def where_why(self) -> tuple[str, str]:
+        """Where the records stop and why (``(byte offset, "no footer record")`` if nothing
+        was damaged)."""
+        if self.damage is None:
+            return f"byte offset {self.size}", "no footer record"
+        return self.damage.where(), self.damage.what
+
+
+def scan_mcap(path: str, visit: Callable[[Any, int, int | None], None]) -> ScanEnd:
+    """Hand every record of the MCAP file ``path`` but the footer to ``visit(record, offset,
+    chunk)`` in file order, until the file ends, is cut or stops parsing.
+
+    The magic bytes are checked first (not MCAP: :class:`~modfit.errors.LogFormatError`), and
+    the summary against the footer where the file has its full length. ``visit`` may raise
+    :class:`_Damage` (a message that is wrong) to end the scan there.
+    """
+    size = os.path.getsize(path)
+    footer = False
+    damage: _Damage | None = None
+    with open(path, "rb") as f:
+        head = f.read(len(MAGIC))
+        if head != MAGIC:
+            raise LogFormatError(
+                path, f"not an MCAP file: expected the MCAP magic bytes, found {head[:8]!r}"
+            )
+        f.seek(max(size - len(MAGIC), 0))
+        ends_with_magic = size >= 2 * len(MAGIC) and f.read(len(MAGIC)) == MAGIC
+        f.seek(0)
+        try:
+            for record, offset, chunk in _McapScan(f, size):
+                if isinstance(record, Footer):
+                    footer = True
+                    if ends_with_magic:
+                        _check_summary(f, record, offset, size)
+                else:
+                    visit(record, offset, chunk)
+        except _Damage as exc:
+            damage = exc
+    return ScanEnd(size, ends_with_magic, footer, damage)
+
+
 def read_mcap_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> BehaviourLog:
     """Read an MCAP behaviour log.
 
@@ -277,58 +338,41 @@ def read_mcap_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> 
     decoders: dict[int, Callable[[bytes], Any]] = {}
     meta_raw: dict[str, str] | None = None
     rows: list[dict] = []
-    footer = False
-    damage: _Damage | None = None
-    size = os.path.getsize(path)
-    with open(path, "rb") as f:
-        head = f.read(len(MAGIC))
-        if head != MAGIC:
-            raise LogFormatError(
-                path, f"not an MCAP file: expected the MCAP magic bytes, found {head[:8]!r}"
-            )
-        f.seek(max(size - len(MAGIC), 0))
-        ends_with_magic = size >= 2 * len(MAGIC) and f.read(len(MAGIC)) == MAGIC
-        f.seek(0)
-        try:
-            for record, offset, chunk in _McapScan(f, size):
-                if isinstance(record, Header):
-                    if record.profile != PROFILE:
-                        raise LogFormatError(
-                            path,
-                            f"an MCAP file but not a modfit log: profile {record.profile!r}, "
-                            f"expected {PROFILE!r}; a recording of another program is read "
-                            "through a map: --map MAP.toml (docs/log-format.md, 'Foreign "
-                            "recordings')",
-                        )
-                elif isinstance(record, Metadata) and record.name == METADATA_NAME:
-                    meta_raw = dict(record.metadata)
-                elif isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                elif isinstance(record, Message):
-                    msg = _step_message(record, channels, schemas, decoders, decoder_factory)
-                    if msg is None:
-                        continue
-                    if isinstance(msg, _Bad):
-                        raise _Damage(
-                            f"/steps message {len(rows)}: {msg.why}", offset, chunk, content=True
-                        )
-                    rows.append(msg)
-                elif isinstance(record, Footer):
-                    footer = True
-                    if ends_with_magic:
-                        _check_summary(f, record, offset, size)
-        except _Damage as exc:
-            damage = exc
-    truncated = damage is not None or not footer
-    if truncated and (ends_with_magic or (damage is not None and damage.content)):
-        why = damage.what if damage is not None else "no footer record"
-        where = damage.where() if damage is not None else f"byte offset {size}"
+
+    def visit(record, offset: int, chunk: int | None) -> None:
+        nonlocal meta_raw
+        if isinstance(record, Header):
+            if record.profile != PROFILE:
+                raise LogFormatError(
+                    path,
+                    f"an MCAP file but not a modfit log: profile {record.profile!r}, "
+                    f"expected {PROFILE!r}; a recording of another program is read "
+                    "through a map: --map MAP.toml (docs/log-format.md, 'Foreign "
+                    "recordings')",
+                )
+        elif isinstance(record, Metadata) and record.name == METADATA_NAME:
+            meta_raw = dict(record.metadata)
+        elif isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
+            channels[record.id] = record
+        elif isinstance(record, Message):
+            msg = _step_message(record, channels, schemas, decoders, decoder_factory)
+            if isinstance(msg, _Bad):
+                raise _Damage(
+                    f"/steps message {len(rows)}: {msg.why}", offset, chunk, content=True
+                )
+            if msg is not None:
+                rows.append(msg)
+
+    end = scan_mcap(path, visit)
+    size, truncated = end.size, end.truncated
+    if end.corrupted:
+        where, why = end.where_why()
         full = (
             "the file has its full length (it ends with the MCAP magic bytes), so bytes inside "
             "it were changed"
-            if ends_with_magic
+            if end.ends_with_magic
             else "its records are intact (CRCs match) but a message is wrong"
         )
         raise LogFormatError(
@@ -358,7 +402,7 @@ def read_mcap_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> 
     if truncated:
         total = f"{n_steps}" if isinstance(n_steps, int) else "an unknown number"
         last = f"after message {len(rows) - 1}" if rows else "before the first message"
-        detail = f"; the last chunk read is cut ({damage.what})" if damage else ""
+        detail = f"; the last chunk read is cut ({end.damage.what})" if end.damage else ""
         cut = (
             f"truncated {last} of {total} /steps messages; expected an MCAP footer (the file "
             f"ends early, at byte {size}){detail}"
