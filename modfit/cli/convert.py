@@ -62,35 +62,23 @@ def run(args: argparse.Namespace) -> int:
     if not out.parent.exists():
         raise UserError(f"{out.parent} does not exist")
     if args.map is not None:
-        return _convert_recording(args, out, out_format)
-    bandit = args.columns is not None or args.arms is not None
-    in_format = args.from_format or ("bandit-csv" if bandit else detect_format(args.input))
-    if args.allow_truncated and in_format != "mcap":
-        raise UserError(f"--allow-truncated is for MCAP input; {args.input} is {in_format}")
-    options = {"allow_truncated": True} if args.allow_truncated else {}
-    log = read_input_log(args.input, fmt=in_format, columns=args.columns, arms=args.arms,
-                         **options)
+        log = read_input_log(args.input, fmt=args.from_format, columns=args.columns,
+                             arms=args.arms, map_path=args.map,
+                             allow_truncated=args.allow_truncated)
+        source = f"through the map {args.map}"
+    else:
+        bandit = args.columns is not None or args.arms is not None
+        in_format = args.from_format or ("bandit-csv" if bandit else detect_format(args.input))
+        if args.allow_truncated and in_format != "mcap":
+            raise UserError(f"--allow-truncated is for MCAP input; {args.input} is {in_format}")
+        options = {"allow_truncated": True} if args.allow_truncated else {}
+        log = read_input_log(args.input, fmt=in_format, columns=args.columns, arms=args.arms,
+                             **options)
+        source = f"({in_format})"
     write_log(log, out, format=out_format)
     n_sub = len(log.subjects)
     print(
         f"wrote {out} ({out_format}): {len(log)} steps, {n_sub} subject"
-        f"{'' if n_sub == 1 else 's'}, from {args.input} ({in_format})"
-    )
-    return 0
-
-
-def _convert_recording(args: argparse.Namespace, out: Path, out_format: str) -> int:
-    """``modfit convert REC --map MAP.toml OUT``: a foreign recording through its map."""
-    from modfit.cli.options import read_input_log
-    from modfit.formats.detect import write_log
-
-    log = read_input_log(args.input, fmt=args.from_format, columns=args.columns,
-                         arms=args.arms, map_path=args.map,
-                         allow_truncated=args.allow_truncated)
-    write_log(log, out, format=out_format)
-    n_sub = len(log.subjects)
-    print(
-        f"wrote {out} ({out_format}): {len(log)} steps, {n_sub} subject"
-        f"{'' if n_sub == 1 else 's'}, from {args.input} through the map {args.map}"
+        f"{'' if n_sub == 1 else 's'}, from {args.input} {source}"
     )
     return 0
