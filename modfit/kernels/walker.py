@@ -514,6 +514,18 @@ def attention_prior(theta, alpha, obj_idx, nc, q, none, out):
 
 
 @njit(cache=True)
+def _attended_utilities(theta, grid, Ub, at, obj_c, obj_phi, radius, e, out_u):
+    """``out_u``: the utilities ``Ub`` without targets plus candidate target ``at``'s term
+    (none for ``at < 0``), ``e`` scratch of the grid's size."""
+    out_u[:] = Ub
+    if at >= 0:
+        # no gradients are asked for, so e also stands in for their buffers
+        target_term(theta, grid, theta[15], obj_c[at], obj_phi[at], radius, False, e, e, e)
+        for a in range(grid.shape[0]):
+            out_u[a] += theta[2] * e[a]
+
+
+@njit(cache=True)
 def walker_walk(theta, grid, x0, z0, h0, h_prev0, v0, v20, s0, targets, obstacles, wx, wz, wcum,
                 n_steps, sampled, uniforms, normals, fov, view_range, nearest, radii, back,
                 ahead, jump, move_min, heading_min, stop_radius, attend, att0, att_uniforms,
@@ -557,7 +569,6 @@ def walker_walk(theta, grid, x0, z0, h0, h_prev0, v0, v20, s0, targets, obstacle
     U = np.empty(A)
     Ub = np.empty(A)
     e = np.empty(A)
-    unused = np.empty(0)
     q = np.empty(nt + 1)
     dq = np.empty((0, 3))
     pi = att0.copy()
@@ -579,7 +590,6 @@ def walker_walk(theta, grid, x0, z0, h0, h_prev0, v0, v20, s0, targets, obstacle
     taken = 0
     n_t = 0
     n_o = 0
-    w_t = theta[2]
     for t in range(n_steps):
         if stop_radius > 0.0 and (math.hypot(x - ex, z - ez) <= stop_radius
                                   or s >= total_len - stop_radius):
@@ -610,12 +620,8 @@ def walker_walk(theta, grid, x0, z0, h0, h_prev0, v0, v20, s0, targets, obstacle
                 wgt = pi[obj_idx[i]] if i < nc else pi[nt]
                 if wgt <= 0.0:
                     continue
-                U[:] = Ub
-                if i < nc:
-                    target_term(theta, grid, theta[15], obj_c[i], obj_phi[i], radii[TARGET],
-                                False, e, unused, unused)
-                    for a in range(A):
-                        U[a] += w_t * e[a]
+                _attended_utilities(theta, grid, Ub, i if i < nc else -1, obj_c, obj_phi,
+                                    radii[TARGET], e, U)
                 for a in range(A):
                     U[a] *= beta
                 Z = _exp_shifted(U)
@@ -635,12 +641,7 @@ def walker_walk(theta, grid, x0, z0, h0, h_prev0, v0, v20, s0, targets, obstacle
                     pick = _draw(q, nc + 1, att_uniforms[t, 1])
                     at = pick if pick < nc else -1
                     att = obj_idx[pick] if pick < nc else nt
-                U[:] = Ub
-                if at >= 0:
-                    target_term(theta, grid, theta[15], obj_c[at], obj_phi[at], radii[TARGET],
-                                False, e, unused, unused)
-                    for a in range(A):
-                        U[a] += w_t * e[a]
+                _attended_utilities(theta, grid, Ub, at, obj_c, obj_phi, radii[TARGET], e, U)
             for a in range(A):
                 U[a] *= beta
             Z = _exp_shifted(U)
