@@ -6,11 +6,11 @@ differences, the choice and the attention's step worked by hand, the walk
 against the reference, and the route prediction's causality.
 """
 
-import dataclasses
 import math
 
 import numpy as np
 import pytest
+from walker_toys import later_samples_scrambled
 
 from modfit.kernels import walker as kw
 from modfit.kernels import walker_attention as kwa
@@ -225,13 +225,7 @@ def test_the_attention_at_an_origin_is_the_forward_algorithms(trials):
 def test_predicted_route_uses_no_later_sample(trials):
     trial = trials[0]
     o, n = 30, 40
-    rng = np.random.default_rng(3)
-    N = trial.n_samples
-    later = np.arange(N) > o
-    xy = np.where(later[:, None], rng.normal(0.0, 3.0, trial.xy.shape), trial.xy)
-    far = np.array([[50.0, 50.0]])
-    changed = dataclasses.replace(
-        trial, xy=xy, targets=tuple(far if t > o else a for t, a in enumerate(trial.targets)))
+    changed = later_samples_scrambled(trial, o)
     params = POINTS["pursuing"]
     want = MODEL.predict_route(params, trial, o, n)
     np.testing.assert_array_equal(MODEL.predict_route(params, changed, o, n), want)

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from walker_toys import later_samples_scrambled
 
 from modfit.kernels import walker as kw
 from modfit.kernels.reference import walker as ref
@@ -588,16 +589,7 @@ def test_sampled_walk_matches_reference_with_objects(nearest):
 def test_predicted_route_uses_no_later_sample(trials):
     trial = trials[0]
     o, n = 30, 40
-    rng = np.random.default_rng(3)
-    N = trial.n_samples
-    later = np.arange(N) > o
-    xy = np.where(later[:, None], rng.normal(0.0, 3.0, trial.xy.shape), trial.xy)
-    heading = np.where(later, rng.uniform(-180, 180, N), trial.heading)
-    far = np.array([[50.0, 50.0]])
-    changed = dataclasses.replace(
-        trial, xy=xy, heading=heading,
-        targets=tuple(far if t > o else a for t, a in enumerate(trial.targets)),
-        obstacles=tuple(far if t > o else a for t, a in enumerate(trial.obstacles)))
+    changed = later_samples_scrambled(trial, o)
     params = {"w_target": 5.0, "w_obstacle": 5.0}
     want = MODEL.predict_route(params, trial, o, n)
     np.testing.assert_array_equal(MODEL.predict_route(params, changed, o, n), want)
