@@ -39,6 +39,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from analyses import walkway_routes_score as sc  # noqa: E402
+from analyses import walkway_steering as steer  # noqa: E402
 from analyses.walkway_data import DataNotFound, resolve_data_dir, subjects_in  # noqa: E402
 
 WALKER = "walkway-walker"
@@ -147,8 +148,9 @@ def _trial_job(job: dict) -> dict:
         ns = np.asarray(walks["n_steps"], dtype=int)
         shown = {"origins": keep, "walks": [np.asarray(walks["xy"])[k, :ns[k] + 1]
                                             for k in range(min(3, len(ns)))]}
+    steering = [{**base, **r} for r in steer.step_rows(model, wparams, trial)]
     return {"key": (str(trial.subject), int(trial.trial)), "rows": rows, "clipped": clipped,
-            "ppc": ppc, "shown": shown}
+            "ppc": ppc, "steering": steering, "shown": shown}
 
 
 def _map(fn, jobs_list, jobs: int, desc: str):
@@ -273,6 +275,8 @@ def run(data_dir: Path, out_dir: Path, *, quick: bool = False, jobs: int = 1, se
     goal_other = {"walker_recent_speed": sc.goal(summary, conds, model="walker"),
                   "true_distance": sc.goal(summary, conds, mode="true", model="walker")}
     ppc = sc.summarise_ppc(ppc_table, conds)
+    steering = steer.summarise(
+        pd.DataFrame([r for res in results for r in res["steering"]]), conds)
     with atomic_write(out_dir / "route_origins.csv.gz", "wb") as f:
         scores.to_csv(f, index=False, compression="gzip")
     with atomic_write(out_dir / "ppc_trials.csv") as f:
@@ -330,7 +334,7 @@ def run(data_dir: Path, out_dir: Path, *, quick: bool = False, jobs: int = 1, se
                    for k in ("n", "path_ends_first")} for name in ("walker", "zhang")},
         "n_route_readings": int(2 * len(scores)),  # per model: two modes per row
         "errors": summary, "goal": goal, "goal_other": goal_other, "ppc": ppc,
-        "ppc_goal": sc.ppc_goal(ppc, conds),
+        "ppc_goal": sc.ppc_goal(ppc, conds), "steering": steering,
         "figure_trials": {c: list(k) for c, (k, _) in shown.items()},
         "timings_s": timings,
     }

@@ -250,6 +250,11 @@ def render(res: dict) -> str:
             [[c, f"{e['path_distance_ratio']:.2f}: {yn[e['path_distance']]}", yn[e["targets"]],
               yn[e["obstacles"]], yn[e["met"]]] for c, e in pg["by_condition"].items()]) + "\n")
         L.append(f"**The predictive check's goal is {'met' if pg['met'] else 'not met'}.**\n")
+    if "steering" in res:
+        from analyses import walkway_steering as steer
+
+        L.append("## Steering per step, in the person's state\n")
+        L.extend(steer.report(res["steering"]))
     L.append("## Figures\n")
     L.append("In the output folder. `routes.png`: one held-out trial per condition, the "
              "person's walk, the path, targets (blue) and obstacles (red), and from several "
