@@ -13,6 +13,12 @@ and each walker's weights are compared across conditions:
 - the obstacle weight higher in ``obst`` than in ``none`` and in ``both``
   than in ``targ``.
 
+The same comparisons are made a second time with the discounts held at each
+walker's own values instead: those of a fit to all of the walker's trials,
+every condition pooled (a discount is how far ahead a walker values objects;
+the instruction is expected to change what the objects are worth, the module
+weights). Fits whose weights end at a bound are named in both readings.
+
 A walker "rises" for a module when both of its matched comparisons hold (the
 strict reading, fixed before the run). A second reading is reported beside it:
 the mean weight over the two conditions that ask for the module above the mean
@@ -47,6 +53,30 @@ def weight_table(fits) -> dict:
     return out
 
 
+def bound_table(fits) -> dict:
+    """``{subject: {condition: [parameters at a bound]}}`` of a by-condition FitResult."""
+    out: dict = {}
+    for f in fits:
+        if f.params and f.bound_params:
+            out.setdefault(str(f.subject), {})[str(f.condition)] = list(f.bound_params)
+    return out
+
+
+def own_discounts(log, model: str, starts: int) -> tuple[dict, list]:
+    """Each walker's discounts fitted to all of its trials (conditions pooled), and, with
+    them held, the walker's by-condition fits."""
+    import modfit
+
+    pooled = modfit.fit(log, model=model, starts=starts)
+    gammas = {str(f.subject): {k: float(f.params[k]) for k in ("gamma_target", "gamma_obstacle")}
+              for f in pooled.fits if f.params}
+    fits = []
+    for subj, held in gammas.items():
+        fits += list(modfit.fit(log.subset([subj]), model=model, by_condition=True,
+                                fixed=held, starts=starts).fits)
+    return gammas, fits
+
+
 def compare(table: dict) -> dict:
     """Per module: each walker's comparisons and the share of walkers whose weight rises."""
     result = {}
@@ -74,21 +104,19 @@ def compare(table: dict) -> dict:
     return result
 
 
-def report(summary: dict) -> str:
-    lines = ["# Instructed module weights of the walker (discounts held)", "",
-             f"Command: `{summary['command']}`; model `{summary.get('model', 'walkway-walker')}`; "
-             f"data `{summary['data']}`; discounts held at "
-             f"{summary['gamma']}; {summary['n_walkers']} walkers; run time "
-             f"{summary['seconds']:.0f} s.", ""]
-    for param, res in summary["comparison"].items():
+def _reading(comparison: dict, bound: dict, level: str) -> list[str]:
+    lines = []
+    for param, res in comparison.items():
         pairs = COMPARISONS[param]
-        lines += [f"## `{param}`", "",
+        lines += [f"{level} `{param}`", "",
                   "| walker | none | obst | targ | both | " +
                   " | ".join(f"{a} > {b}" for a, b in pairs) + " | rises | mean rises |",
                   "|---|---|---|---|---|" + "---|" * len(pairs) + "---|---|"]
         for subj, v in res["walkers"].items():
             w = v["weights"]
-            cells = [f"{w.get(c, float('nan')):.3g}" for c in ("none", "obst", "targ", "both")]
+            at = bound.get(subj, {})
+            cells = [f"{w.get(c, float('nan')):.3g}" + ("*" if param in at.get(c, []) else "")
+                     for c in ("none", "obst", "targ", "both")]
             checks = ["yes" if v["checks"][f"{a}>{b}"] else "no" for a, b in pairs]
             lines.append(f"| {subj} | " + " | ".join(cells + checks) +
                          f" | {'yes' if v['rises'] else 'no'} |"
@@ -101,6 +129,31 @@ def report(summary: dict) -> str:
                   f"{res['share_mean_rising']:.0%} "
                   f"({'met' if res['goal_met_mean_reading'] else 'not met'} on that reading).",
                   ""]
+    n_bound = sum(param in ps for conds in bound.values() for ps in conds.values()
+                  for param in COMPARISONS)
+    lines += [f"`*`: the weight ended at a bound of its range ({n_bound} of the weights above); "
+              "such a weight says only that the data ask for at least (or at most) that much.",
+              ""]
+    return lines
+
+
+def report(summary: dict) -> str:
+    lines = ["# Instructed module weights of the walker (discounts held)", "",
+             f"Command: `{summary['command']}`; model `{summary.get('model', 'walkway-walker')}`; "
+             f"data `{summary['data']}`; {summary['n_walkers']} walkers; run time "
+             f"{summary['seconds']:.0f} s.", "",
+             f"## Discounts held at {summary['gamma']} per m", ""]
+    lines += _reading(summary["comparison"], summary.get("bound", {}), "###")
+    own = summary.get("own")
+    if own:
+        lines += ["## Discounts held at each walker's own", "",
+                  "Each walker's target and obstacle discounts fitted to all of its trials, "
+                  "every condition pooled, then held while the weights are fitted per "
+                  "condition:", "",
+                  "| walker | gamma_target | gamma_obstacle |", "|---|---|---|"]
+        lines += [f"| {s_} | {g['gamma_target']:.3g} | {g['gamma_obstacle']:.3g} |"
+                  for s_, g in sorted(own["discounts"].items(), key=lambda kv: int(kv[0]))]
+        lines += [""] + _reading(own["comparison"], own.get("bound", {}), "###")
     return "\n".join(lines) + "\n"
 
 
@@ -135,11 +188,15 @@ def main(argv=None) -> int:
     result = modfit.fit(log, model=args.model, by_condition=True, fixed=fixed,
                         starts=starts)
     table = weight_table(result.fits)
+    own_gammas, own_fits = own_discounts(log, args.model, starts)
+    own_table = weight_table(own_fits)
     summary = {"command": "python -m analyses.walkway_weights " + " ".join(
         argv if argv is not None else sys.argv[1:]), "data": str(data), "model": args.model,
         "gamma": args.gamma,
         "quick": args.quick, "starts": starts, "n_walkers": len(table), "weights": table,
-        "comparison": compare(table),
+        "comparison": compare(table), "bound": bound_table(result.fits),
+        "own": {"discounts": own_gammas, "weights": own_table,
+                "comparison": compare(own_table), "bound": bound_table(own_fits)},
         "seconds": time.perf_counter() - t0}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -147,6 +204,9 @@ def main(argv=None) -> int:
         json.dump(summary, f, indent=1)
     with atomic_write(out / "walkway_weights.md") as f:
         f.write(report(summary))
+    for param, res in summary["own"]["comparison"].items():
+        print(f"{param}, discounts held at the walker's own: rises for "
+              f"{res['share_rising']:.0%} of walkers in both matched comparisons")
     for param, res in summary["comparison"].items():
         print(f"{param}: rises for {res['share_rising']:.0%} of walkers in both matched "
               f"comparisons ({'goal met' if res['goal_met'] else 'goal not met'}); "

@@ -30,3 +30,18 @@ def test_report_names_every_walker():
                "comparison": compare(_table())}
     text = report(summary)
     assert "| 1 |" in text and "| 2 |" in text and "not met" in text
+
+
+def test_report_shows_both_readings_and_marks_weights_at_a_bound():
+    table = _table()
+    summary = {"command": "x", "data": "d", "gamma": 0.5, "n_walkers": 2, "seconds": 1.0,
+               "comparison": compare(table), "bound": {"1": {"targ": ["w_target", "lapse"]}},
+               "own": {"discounts": {"1": {"gamma_target": 0.9, "gamma_obstacle": 0.2},
+                                     "2": {"gamma_target": 0.5, "gamma_obstacle": 0.5}},
+                       "weights": table, "comparison": compare(table), "bound": {}}}
+    text = report(summary)
+    fixed, own = text.split("## Discounts held at each walker's own")
+    assert "## Discounts held at 0.5 per m" in fixed
+    assert "| 1 | 0 | 1 | 4* | 3 |" in fixed  # w_target at its bound in targ
+    assert "(1 of the weights above)" in fixed
+    assert "| 1 | 0.9 | 0.2 |" in own and "4*" not in own and "(0 of the weights above)" in own
