@@ -19,10 +19,11 @@ import numpy as np
 
 from modfit.errors import LogFormatError
 from modfit.formats.atomic import atomic_write
+from modfit.formats.csv_bulk import bulk_columns
 from modfit.formats.csv_table import parse_table, read_text
 from modfit.formats.info_columns import infer_text
 from modfit.formats.log import BehaviourLog, LogMeta
-from modfit.formats.validate import is_info
+from modfit.formats.validate import canonical_columns, is_info
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -105,6 +106,15 @@ def read_csv_log(path: str | os.PathLike) -> BehaviourLog:
     rest = f.read()
     if not rest.strip():
         raise LogFormatError(path, "expected a CSV header line after the metadata", row=3)
+    bulk = bulk_columns(rest, {c.name: c for c in canonical_columns(meta)})
+    if bulk is not None:
+        columns = bulk[1]
+        lines = np.arange(4, 4 + len(next(iter(columns.values()))), dtype=np.int64)
+        try:
+            return BehaviourLog(columns, meta, path=path, _row_lines=lines, _unit="line",
+                                _header_row=3)
+        except LogFormatError:
+            pass  # the checked parser below names the line and the field, as always
     table = parse_table(rest, path, first_line=3, what="table of steps")
     columns = {name: infer_text(cells) if is_info(name) else cells
                for name, cells in table.cells.items()}
