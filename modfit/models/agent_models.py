@@ -409,6 +409,51 @@ class AgentModel:
         )
         return logp
 
+    def choosers(self, meta) -> tuple[str, ...]:
+        """Who makes each step's choice(s), in the order of :meth:`choice_probs`: the
+        module with a shared action space (``"action"`` when several share it), else
+        each of the agent's modules."""
+        modules, shared = self.make_adapter().agent_modules(meta.modules, meta.shared_actions)
+        if shared:
+            return (modules[0].name,) if len(modules) == 1 else ("action",)
+        return tuple(m.name for m in modules)
+
+    def choice_probs(self, thetas: np.ndarray, data: AgentData) -> np.ndarray:
+        """Every step's choice probabilities (eq. 10) given the observed history.
+
+        Parameters
+        ----------
+        thetas : array ``[K, P]``
+            Full natural-scale parameter vectors, in ``spec().names`` order.
+        data : AgentData
+
+        Returns
+        -------
+        array ``[K, T, C, A]``
+            ``[k, t, c, a]``: the probability that chooser ``c`` (:meth:`choosers`)
+            takes action ``a`` at step ``t`` at ``thetas[k]``, after learning from the
+            steps before ``t`` as observed (the one-step-ahead predictive, the
+            probabilities the likelihood scores); NaN for an inactive module or an
+            action it does not have.
+        """
+        from modfit.kernels.agent_predictive import replay_choice_probs_batch
+
+        thetas = np.atleast_2d(np.asarray(thetas, dtype=np.float64))
+        d = data.replay
+        names = self.parameter_names
+        cfgs = [self.config(dict(zip(names, map(float, row), strict=True)),
+                            episode_end=data.episode_end) for row in thetas]
+        HP = np.array([c.packed() for c in cfgs]).reshape(len(cfgs), -1)
+        GAM = np.array([c.gammas(d.n_modules) for c in cfgs]).reshape(len(cfgs), -1)
+        cfg = self.config(episode_end=data.episode_end)
+        out = np.empty((len(cfgs), d.n_steps, 1 if data.shared else d.n_modules, data.A))
+        replay_choice_probs_batch(
+            HP, GAM, cfg.credit_code, cfg.terminal_code == 1, cfg.reset_each_episode,
+            data.shared, data.n_actions, data.S, data.A, data.kalman_n, d.episode, d.active,
+            d.states, d.actions, d.reward, d.module_rewards, out,
+        )
+        return out
+
     # -- the model protocol (modfit.protocol.Model) -----------------------------
     @property
     def fit_by_condition(self) -> bool:
