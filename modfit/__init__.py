@@ -28,9 +28,11 @@ _ENTRY_POINTS = {
     "write_log": "modfit.formats",
     "simulate_log": "modfit.simulation",
     "predict_routes": "modfit.routes",
+    "posterior_predictive": "modfit.ppc",
 }
 
-__all__ = ["__version__", "fit", "predict_routes", "read_log", "simulate_log", "write_log"]
+__all__ = ["__version__", "fit", "posterior_predictive", "predict_routes", "read_log",
+           "simulate_log", "write_log"]
 
 __version__: str  # read from the package metadata on first use (below)
 

@@ -15,6 +15,7 @@ and ``observed_data``.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import time
@@ -294,6 +295,9 @@ def sample_posterior(
     timing = {"sampling_s": t1 - t0, "log_likelihood_s": time.perf_counter() - t1}
     for name in ("posterior", "log_likelihood"):
         idata[name].attrs.update(modfit_model=spec.name, modfit_method=method)
+    # what the posterior predictive check replays the parameters not sampled at (modfit.ppc)
+    idata.posterior.attrs["modfit_held"] = json.dumps(
+        {n: float(v) for n, v in zip(spec.names, view.base, strict=True) if n not in view.free})
     diag = Diagnostics(idata)
 
     def flags_of(subject: str) -> list[str]:

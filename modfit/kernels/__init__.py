@@ -7,6 +7,9 @@ module                          kernels
                                 credit assignment (eqs. 14-16, 20), SARSA
                                 (eqs. 17-18), schedulers (eq. 13), and the
                                 likelihood replay of a learner
+``agent_predictive``            every choice's softmax probabilities along a
+                                learner's replay (the one-step-ahead
+                                predictive of a posterior predictive check)
 ``agent_grad``                  the learner's log-likelihood with its exact
                                 gradient (forward-mode sensitivities), and the
                                 packed step arrays its kernels read
