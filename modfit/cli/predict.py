@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from modfit.cli.options import add_bandit_csv_options, add_map_option
+from modfit.cli.ppc import add_ppc_options
 from modfit.errors import UserError
 
 
@@ -16,12 +17,14 @@ def register(subparsers) -> None:
         "With --queries, predict walkway routes instead (below).",
     )
     p.add_argument("log", help="log file or folder (with --queries: a walkway VR folder)")
-    p.add_argument("--fits", required=True, help="FITS.csv from 'modfit fit'")
+    p.add_argument("--fits", required=True, help="FITS.csv from 'modfit fit' (with "
+                   "--posterior-predictive: FITS.nc of a NUTS fit)")
     p.add_argument("--model", default=None, help="model name (default: the one in FITS.csv)")
     p.add_argument("--format", default=None)
     add_bandit_csv_options(p)
     add_map_option(p, allow_truncated=True)
-    p.add_argument("--out", required=True, help="PREDICTIONS.csv (with --queries: R.csv)")
+    p.add_argument("--out", required=True, help="PREDICTIONS.csv (with --queries: R.csv; "
+                   "with --posterior-predictive: PPC.nc)")
     p.add_argument("--force", action="store_true")
     routes = p.add_argument_group(
         "route prediction",
@@ -44,6 +47,7 @@ def register(subparsers) -> None:
     )
     routes.add_argument("--queries", metavar="Q.csv", default=None,
                         help="route queries: columns trial, origin, target")
+    add_ppc_options(p)
     p.set_defaults(func=run)
 
 
@@ -105,6 +109,13 @@ def read_fits(path: str):
 
 def run(args) -> int:
 
+    if args.posterior_predictive:
+        from modfit.cli.ppc import run_ppc
+
+        return run_ppc(args)
+    from modfit.cli.ppc import refuse_ppc_options
+
+    refuse_ppc_options(args)
     if args.queries is not None:
         return run_routes(args)
 
