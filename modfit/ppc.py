@@ -28,11 +28,15 @@ from modfit.agent.spec import index_within_runs
 from modfit.errors import ModelSpecError, UserError
 from modfit.formats.log import BehaviourLog
 
-__all__ = ["posterior_predictive", "read_posterior", "held_values", "DEFAULT_DRAWS",
-           "HELD_ATTR"]
+__all__ = ["posterior_predictive", "read_posterior", "held_values", "write_ppc",
+           "DEFAULT_DRAWS", "HELD_ATTR", "PROB_DTYPE"]
 
 DEFAULT_DRAWS = 200
 """Posterior draws used unless told otherwise (modfit's choice: enough for a 90% band)."""
+
+PROB_DTYPE = "float32"
+"""How :func:`write_ppc` stores ``p_choice`` (modfit's choice, as the log-likelihood: a
+relative error below 6e-8; the choices are stored in the smallest integer type)."""
 
 HELD_ATTR = "modfit_held"
 """``posterior`` attribute (JSON) with the values of the parameters the fit did not
@@ -314,3 +318,21 @@ def posterior_predictive(
     groups = {g: getattr(posterior, g) for g in posterior.groups()
               if g not in ("posterior_predictive", "observed_data")}
     return az.InferenceData(**groups, posterior_predictive=pp, observed_data=observed)
+
+
+def write_ppc(idata, path: str | Path) -> Path:
+    """Write :func:`posterior_predictive`'s result to netCDF (compressed, atomically):
+    ``p_choice`` as :data:`PROB_DTYPE`, the choices ``y`` as the smallest integer type
+    that holds them."""
+    from modfit.fitting.posterior import write_netcdf
+
+    pp = idata.posterior_predictive
+    n_options = pp.sizes["option"]
+    int_type = next(t for t in (np.int8, np.int16, np.int32) if n_options <= np.iinfo(t).max)
+    pp = pp.assign(y=pp["y"].astype(int_type), p_choice=pp["p_choice"].astype(PROB_DTYPE))
+    od = idata.observed_data.assign(y=idata.observed_data["y"].astype(int_type))
+    groups = {g: getattr(idata, g) for g in idata.groups()}
+    groups.update(posterior_predictive=pp, observed_data=od)
+    import arviz as az
+
+    return write_netcdf(az.InferenceData(**groups), path)

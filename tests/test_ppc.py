@@ -103,6 +103,42 @@ def test_same_seed_same_choices(fitted, checked):
             .values).any()
 
 
+@pytest.mark.parametrize("task, model, settings", [
+    ("bimanual", "bimanual-credit", {"feedback": "summed"}),  # separate actions, credit
+    ("gridworld", "modular-variance", {}),  # several modules, discounting, variance credit
+])
+def test_the_kernel_is_its_reference(task, model, settings):
+    log = modfit.simulate_log(task, model, n_subjects=1, seed=4, n_episodes=3,
+                              task_settings=settings)
+    m = get_model(model)
+    data = m.prepare(log, log.subjects[0])
+    spec = m.spec(log.meta)
+    theta = np.array([p.default for p in spec.parameters])
+    for name, value in (("alpha", 0.3), ("beta", 0.4), ("tau", 0.7), ("gamma", 0.8)):
+        if name in spec.names and name not in m.settings:
+            theta[spec.names.index(name)] = value
+    got = m.choice_probs(theta, data)[0]
+    modules, shared = m.make_adapter().agent_modules(log.meta.modules, log.meta.shared_actions)
+    params = dict(zip(spec.names, theta, strict=True))
+    ref = reference_choice_probs(m.config(params, episode_end=data.episode_end),
+                                 [u.n_states for u in modules], data.n_actions, shared,
+                                 data.replay)
+    assert got.shape == ref.shape and (np.isnan(got) == np.isnan(ref)).all()
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-15)
+
+
+def test_a_step_is_predicted_from_the_steps_before_it_only(fitted):
+    _, log, _ = fitted
+    m = get_model("bandit")
+    data = m.prepare(log, "s02")
+    theta = np.array([[0.4, 1.0, 0.5, 0.0, 0.0, 0.0]])  # alpha, beta, tau, gamma, q0, r0
+    before = m.choice_probs(theta, data)[0]
+    data.replay.actions[10] = 1 - data.replay.actions[10]
+    data.replay.reward[10] = 1.0 - data.replay.reward[10]
+    after = m.choice_probs(theta, data)[0]
+    assert (after[:11] == before[:11]).all() and (after[11] != before[11]).any()
+
+
 def test_several_choosers_get_their_own_dim():
     # a bimanual learner (one choice per hand), on a posterior written by hand
     log = modfit.simulate_log("bimanual", "bimanual-decomposed", n_subjects=2, seed=1,
@@ -180,6 +216,8 @@ def test_cli_writes_a_new_file_and_the_figure(fitted, tmp_path, monkeypatch, cap
     assert hashlib.sha256((d / "f.nc").read_bytes()).hexdigest() == before
     back = az.from_netcdf(out)
     assert back.posterior_predictive["y"].shape == (2, 10, 150)
+    assert back.posterior_predictive["y"].dtype == np.int8  # as written by write_ppc
+    assert back.posterior_predictive["p_choice"].dtype == np.float32
     assert json.loads(back.posterior.attrs["modfit_held"]) == {"beta": 1.0, "gamma": 0.0,
                                                                 "q0": 0.0, "r0": 0.0}
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

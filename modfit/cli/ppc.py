@@ -56,8 +56,13 @@ def _same_file(a: Path, b: Path) -> bool:
 def run_ppc(args) -> int:
     """Write PPC.nc (and the figure) and print what was written."""
     from modfit.cli.options import output_path, read_input_log
-    from modfit.fitting.posterior import write_netcdf
-    from modfit.ppc import DEFAULT_DRAWS, held_values, posterior_predictive, read_posterior
+    from modfit.ppc import (
+        DEFAULT_DRAWS,
+        held_values,
+        posterior_predictive,
+        read_posterior,
+        write_ppc,
+    )
 
     if args.queries is not None:
         raise UserError("--queries predicts walkway routes; drop it for "
@@ -81,7 +86,7 @@ def run_ppc(args) -> int:
     seed = 0 if args.seed is None else args.seed
     result = posterior_predictive(log, idata, draws=draws, seed=seed, model=args.model,
                                   held=held_values(fits), source=f"--fits {args.fits}")
-    write_netcdf(result, out)
+    write_ppc(result, out)
     pp = result.posterior_predictive
     n_subjects = len(set(pp["obs_subject"].values.tolist()))
     print(f"wrote {out}: posterior predictive of {pp.sizes['obs']} steps of {n_subjects} "
