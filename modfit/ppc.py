@@ -299,7 +299,8 @@ def posterior_predictive(
         "modfit_predictive": "one-step-ahead: each step's choice probabilities given the "
         "subject's observed history (those the likelihood scores), and one choice drawn "
         "from them",
-        "modfit_draws": f"{K} of {D} draws of each of {C} chain(s), chosen at random",
+        "modfit_draws": (f"all {D} draws of each of {C} chain(s)" if K == D else
+                         f"{K} of {D} draws of each of {C} chain(s), chosen at random"),
         "modfit_choosers": json.dumps(list(choosers)),
     }
     if labels is not None and len(labels) == A and n_ch == 1:
