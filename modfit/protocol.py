@@ -7,6 +7,11 @@ fitters, the simulator, the predictions and the recovery studies use only
 these members, so a new kind of model is one new class, not a new code path.
 Learners (:class:`~modfit.models.agent_models.AgentModel`) and expert walkers
 (:class:`~modfit.models.expert.ExpertModel`) both satisfy it (a test checks).
+
+Optional beyond it: ``choice_probs(thetas, data)`` (every option's probability at
+each step, ``[K, T, choosers, options]``) and ``choosers(meta)``, which posterior
+predictive checks (:mod:`modfit.ppc`) need; the learners have them, and a model
+without them is refused there by name.
 """
 
 from __future__ import annotations
