@@ -142,7 +142,8 @@ def report(summary: dict) -> list[str]:
             for r in rows:
                 if not r["n"]:
                     continue
-                se = "" if math.isnan(r["person_se_deg"]) else f" ± {r['person_se_deg']:.1f}"
+                se = r["person_se_deg"]  # None or NaN for a single step (JSON has no NaN)
+                se = "" if se is None or math.isnan(se) else f" ± {se:.1f}"
                 lines.append(f"| {cond} | {kind} | {r['bin_m'][0]:g}-{r['bin_m'][1]:g} | "
                              f"{r['n']} | {r['person_deg']:.1f}{se} | {r['walker_deg']:.1f} | "
                              f"{r['without_deg']:.1f} |")

@@ -72,3 +72,10 @@ def test_an_attending_walker_is_not_scored_and_bins_are_summarised():
     assert last["n"] == 1 and last["bin_m"] == [1.8, 3.0]
     assert s["targ"]["obstacle"][0]["n"] == 0
     assert any("| targ | target | 0.2-0.7 | 2 | 3.0 ± 1.0 |" in x for x in steer.report(s))
+
+
+def test_report_reads_a_single_step_bin_back_from_json():
+    # JSON has no NaN: the run writes None for a bin's standard error of one step
+    s = {"targ": {"target": [{"bin_m": [0.2, 0.7], "n": 1, "person_deg": 20.0,
+                              "person_se_deg": None, "walker_deg": 5.0, "without_deg": 1.0}]}}
+    assert "| targ | target | 0.2-0.7 | 1 | 20.0 | 5.0 | 1.0 |" in steer.report(s)
