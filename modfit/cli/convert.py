@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from modfit.cli.convert_foxglove import add_foxglove_options
 from modfit.cli.options import add_bandit_csv_options, add_map_option
 from modfit.errors import UserError
 
@@ -23,12 +24,14 @@ def register(subparsers) -> None:
             "Read a behaviour log (canonical CSV or MCAP, bimanual CSV, a plain bandit CSV "
             "with --from bandit-csv, a folder of walkway VR files, a foreign MCAP recording "
             "with --map) and write it as canonical "
-            "CSV or MCAP, chosen by OUT's extension (.csv, .mcap). The output is written "
-            "atomically."
+            "CSV or MCAP, chosen by OUT's extension (.csv, .mcap); or, with --foxglove "
+            "instead of OUT, as messages Foxglove shows (docs/foxglove.md). The output is "
+            "written atomically."
         ),
     )
     p.add_argument("input", metavar="IN", help="input file or folder")
-    p.add_argument("output", metavar="OUT", help="output file (.csv or .mcap)")
+    p.add_argument("output", metavar="OUT", nargs="?", default=None,
+                   help="output file (.csv or .mcap); not with --foxglove")
     p.add_argument(
         "--from",
         dest="from_format",
@@ -45,14 +48,17 @@ def register(subparsers) -> None:
         "complete chunks (with --map: the messages before the cut), with a note; a corrupted "
         "file of full length is still refused",
     )
+    add_foxglove_options(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Convert ``args.input`` to ``args.output``; return the exit code."""
-    from modfit.cli.options import read_input_log
-    from modfit.formats.detect import detect_format, format_for_path, write_log
+    from modfit.cli.convert_foxglove import check_foxglove_options, run_foxglove
+    from modfit.formats.detect import format_for_path, write_log
 
+    if check_foxglove_options(args):
+        return run_foxglove(args, read_input)
     out = Path(args.output)
     out_format = format_for_path(out)
     if out.is_dir():
@@ -61,6 +67,21 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"{out} exists; pass --force to overwrite it")
     if not out.parent.exists():
         raise UserError(f"{out.parent} does not exist")
+    log, source = read_input(args)
+    write_log(log, out, format=out_format)
+    n_sub = len(log.subjects)
+    print(
+        f"wrote {out} ({out_format}): {len(log)} steps, {n_sub} subject"
+        f"{'' if n_sub == 1 else 's'}, from {args.input} {source}"
+    )
+    return 0
+
+
+def read_input(args: argparse.Namespace):
+    """The log ``args.input`` and how it was read (for the report line)."""
+    from modfit.cli.options import read_input_log
+    from modfit.formats.detect import detect_format
+
     if args.map is not None:
         log = read_input_log(args.input, fmt=args.from_format, columns=args.columns,
                              arms=args.arms, map_path=args.map,
@@ -75,10 +96,4 @@ def run(args: argparse.Namespace) -> int:
         log = read_input_log(args.input, fmt=in_format, columns=args.columns, arms=args.arms,
                              **options)
         source = f"({in_format})"
-    write_log(log, out, format=out_format)
-    n_sub = len(log.subjects)
-    print(
-        f"wrote {out} ({out_format}): {len(log)} steps, {n_sub} subject"
-        f"{'' if n_sub == 1 else 's'}, from {args.input} {source}"
-    )
-    return 0
+    return log, source
