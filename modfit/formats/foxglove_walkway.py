@@ -71,8 +71,9 @@ def foxglove_types() -> SimpleNamespace:
         from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
         from mcap_protobuf.writer import Writer
     except ImportError as exc:
+        missing = (exc.name or "").split(".")[0].replace("_", "-") or str(exc)
         raise UserError(f"--foxglove needs foxglove-schemas-protobuf and mcap-protobuf-support "
-                        f"({exc.name or exc} is not installed): {EXTRA}") from None
+                        f"({missing} is not installed): {EXTRA}") from None
     return SimpleNamespace(PoseInFrame=PoseInFrame, SceneUpdate=SceneUpdate,
                            SceneEntityDeletion=SceneEntityDeletion, Writer=Writer)
 
