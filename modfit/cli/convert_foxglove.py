@@ -108,7 +108,7 @@ def _walkway(args, log, source: str, out: Path) -> int:
                                      source=str(log.meta.source))
     counts = ", ".join(f"{n} on {t}" for t, n in summary.messages.items())
     print(f"wrote {out} (Foxglove): {len(trials)} trial{'' if len(trials) == 1 else 's'}, "
-          f"{counts}; {rate:g} samples per second, from {args.input} {source}")
+          f"{counts}; time base {rate:g} samples/s, from {args.input} {source}")
     return 0
 
 
@@ -132,5 +132,5 @@ def _choices(args, log, source: str, out: Path) -> int:
     print(f"wrote {out} (Foxglove): {n} trials on {len(counts)} topic"
           f"{'' if len(counts) == 1 else 's'} (/choices/SUBJECT)"
           + (", with fitted probabilities" if predictions is not None else "")
-          + f"; {rate:g} trials per second, from {args.input} {source}")
+          + f"; time base {rate:g} trials/s, from {args.input} {source}")
     return 0
