@@ -113,11 +113,12 @@ def test_without_the_extra_the_error_names_it(walk, tmp_path, capsys, monkeypatc
 
 
 @pytest.mark.parametrize("args, message", [
-    (["{walk}", "{tmp}/o.csv", "--routes", "R.csv"], "--routes: only with --foxglove OUT.mcap"),
-    (["{walk}", "{tmp}/o.csv", "--rate", "5"], "--rate: only with --foxglove OUT.mcap"),
-    (["{walk}"], "no output: give OUT (.csv or .mcap) or --foxglove OUT.mcap"),
-    (["{walk}", "{tmp}/o.csv", "--foxglove", "{tmp}/o.mcap"], "both OUT"),
-    (["{walk}", "--foxglove", "{tmp}/o.csv"], "expected a file name ending in .mcap"),
+    (["{walk}", "{tmp}/o.csv", "--routes", "R.csv"],
+     "--routes: only with --foxglove (modfit convert LOG --foxglove OUT.mcap)"),
+    (["{walk}", "{tmp}/o.csv", "--rate", "5"], "--rate: only with --foxglove"),
+    (["{walk}", "--foxglove"], "the following arguments are required: OUT"),
+    (["{walk}", "--foxglove", "{tmp}/o.csv"],
+     "o.csv: --foxglove writes MCAP; expected a file name ending in .mcap"),
     (["{walk}", "--foxglove", "{tmp}/none/o.mcap"], "folder {tmp}/none does not exist"),
     (["{walk}", "--foxglove", "{tmp}/o.mcap", "--rate", "0"],
      "--rate 0.0: expected a positive number of samples per second"),
@@ -132,7 +133,10 @@ def test_without_the_extra_the_error_names_it(walk, tmp_path, capsys, monkeypatc
 ])
 def test_options_that_do_not_go_together(walk, tmp_path, capsys, args, message):
     args = [a.format(walk=walk, tmp=tmp_path) for a in args]
-    code, err = convert(capsys, *args)
+    try:
+        code, err = convert(capsys, *args)
+    except SystemExit as done:  # argparse's own refusal
+        code, err = done.code, capsys.readouterr().err
     assert code == 2
     assert message.format(tmp=tmp_path) in err, err
     assert not list(tmp_path.glob("o.*"))

@@ -24,14 +24,13 @@ def register(subparsers) -> None:
             "Read a behaviour log (canonical CSV or MCAP, bimanual CSV, a plain bandit CSV "
             "with --from bandit-csv, a folder of walkway VR files, a foreign MCAP recording "
             "with --map) and write it as canonical "
-            "CSV or MCAP, chosen by OUT's extension (.csv, .mcap); or, with --foxglove "
-            "instead of OUT, as messages Foxglove shows (docs/foxglove.md). The output is "
-            "written atomically."
+            "CSV or MCAP, chosen by OUT's extension (.csv, .mcap); or, with --foxglove, "
+            "as messages Foxglove shows (docs/foxglove.md). The output is written atomically."
         ),
     )
     p.add_argument("input", metavar="IN", help="input file or folder")
-    p.add_argument("output", metavar="OUT", nargs="?", default=None,
-                   help="output file (.csv or .mcap); not with --foxglove")
+    p.add_argument("output", metavar="OUT",
+                   help="output file (.csv or .mcap; with --foxglove: .mcap)")
     p.add_argument(
         "--from",
         dest="from_format",

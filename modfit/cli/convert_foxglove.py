@@ -30,8 +30,8 @@ def add_foxglove_options(p) -> None:
         "a walkway-vr log as foxglove.PoseInFrame and foxglove.SceneUpdate messages, a choice "
         "log (bandit, bimanual) as JSON messages per trial (docs/foxglove.md; needs "
         "modfit[recordings])")
-    g.add_argument("--foxglove", metavar="OUT.mcap", default=None,
-                   help="write the log as messages Foxglove shows, instead of OUT")
+    g.add_argument("--foxglove", action="store_true",
+                   help="write the log to OUT (.mcap) as messages Foxglove shows")
     g.add_argument("--routes", metavar="R.csv", default=None,
                    help="walkway: route predictions (modfit predict --queries ... --out R.csv) "
                    "drawn as lines from each origin")
@@ -48,14 +48,11 @@ def add_foxglove_options(p) -> None:
 def check_foxglove_options(args: argparse.Namespace) -> bool:
     """True for a Foxglove conversion; refuse options that do not go together."""
     given = [f"--{n}" for n in ("routes", "fits", "model", "rate") if getattr(args, n) is not None]
-    if args.foxglove is None:
+    if not args.foxglove:
         if given:
-            raise UserError(f"{', '.join(given)}: only with --foxglove OUT.mcap")
-        if args.output is None:
-            raise UserError("no output: give OUT (.csv or .mcap) or --foxglove OUT.mcap")
+            raise UserError(f"{', '.join(given)}: only with --foxglove (modfit convert LOG "
+                            "--foxglove OUT.mcap)")
         return False
-    if args.output is not None:
-        raise UserError(f"both OUT ({args.output}) and --foxglove {args.foxglove}: give one")
     if args.model is not None and args.fits is None:
         raise UserError("--model: only with --fits")
     return True
@@ -64,21 +61,21 @@ def check_foxglove_options(args: argparse.Namespace) -> bool:
 def _output(path: str, force: bool) -> Path:
     out = Path(path)
     if out.suffix.lower() != ".mcap":
-        raise UserError(f"--foxglove {path}: expected a file name ending in .mcap")
+        raise UserError(f"{path}: --foxglove writes MCAP; expected a file name ending in .mcap")
     if out.is_dir():
-        raise UserError(f"--foxglove {path} is a folder; expected a file name ending in .mcap")
+        raise UserError(f"{path} is a folder; expected a file name ending in .mcap")
     if out.exists() and not force:
-        raise UserError(f"--foxglove {path} exists; pass --force to overwrite it")
+        raise UserError(f"{path} exists; pass --force to overwrite it")
     if not out.parent.exists():
-        raise UserError(f"--foxglove {path}: folder {out.parent} does not exist")
+        raise UserError(f"{path}: folder {out.parent} does not exist")
     return out
 
 
 def run_foxglove(args: argparse.Namespace, read_input) -> int:
-    """Read ``args.input`` with ``read_input(args)`` and write ``args.foxglove``."""
+    """Read ``args.input`` with ``read_input(args)`` and write ``args.output`` for Foxglove."""
     from modfit.formats.foxglove_choices import CHOICE_TASKS
 
-    out = _output(args.foxglove, args.force)
+    out = _output(args.output, args.force)
     log, source = read_input(args)
     task = log.meta.task
     if task == "walkway-vr":
