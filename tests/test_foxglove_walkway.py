@@ -215,18 +215,46 @@ def test_a_canonical_log_of_the_trial_gives_the_same_file(case, tmp_path):
     assert again.read_bytes() == out.read_bytes()
 
 
-def test_the_output_reads_back_through_the_documented_foxglove_map(case, tmp_path):
-    from modfit.formats.recording_log import read_recording_trials
-
-    _, trial, _, out = case
+def doc_map(tmp_path) -> Path:
+    """docs/log-format.md's map ``foxglove-walkway``, as the docs print it, in a file."""
     text = re.search(r"```toml\n(# map: foxglove-walkway\n.*?)```", DOC.read_text(), re.S)
     assert text, "docs/log-format.md has no map foxglove-walkway"
     m = tmp_path / "fox.toml"
     m.write_text(text.group(1))
-    (back,) = read_recording_trials(out, m).values()
+    return m
+
+
+def test_the_output_reads_back_through_the_documented_foxglove_map(case, tmp_path):
+    from modfit.formats.recording_log import read_recording_trials
+
+    _, trial, _, out = case
+    (back,) = read_recording_trials(out, doc_map(tmp_path)).values()
     assert (back.subject, back.trial, back.condition) == ("31", 12, "both")
     np.testing.assert_allclose(back.xy, trial.xy, rtol=0, atol=1e-12)
     np.testing.assert_allclose((back.heading - trial.heading + 180) % 360 - 180, 0, atol=1e-9)
     np.testing.assert_array_equal(back.waypoints, trial.waypoints)
     for a, b in zip(back.targets + back.obstacles, trial.targets + trial.obstacles, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_a_recording_read_through_the_map_gives_the_same_messages(case, tmp_path):
+    """The output is a Foxglove recording: read through the map and written again, its scenes
+    come back byte for byte and its poses to rounding (the heading goes through a quaternion
+    and back); the trials behind a log read with --map are found through the map."""
+    *_, out = case
+    again = tmp_path / "again.mcap"
+    assert main(["convert", str(out), "--map", str(doc_map(tmp_path)), "--foxglove",
+                 str(again)]) == 0
+    first, second = read_back(out), read_back(again)
+    assert [(m[0], m[2]) for m in second] == [(m[0], m[2]) for m in first if m[0] != "/routes"]
+    first = [m for m in first if m[0] != "/routes"]
+    for a, b in zip(first, second, strict=True):
+        if a[0] == "/scene":
+            assert a[4] == b[4]
+            continue
+        pa, pb = a[5].pose, b[5].pose
+        assert (pa.position.x, pa.position.y, pa.position.z) == (
+            pb.position.x, pb.position.y, pb.position.z)
+        np.testing.assert_allclose(
+            [pa.orientation.z, pa.orientation.w], [pb.orientation.z, pb.orientation.w],
+            rtol=0, atol=1e-12)

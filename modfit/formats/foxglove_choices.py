@@ -31,6 +31,7 @@ from __future__ import annotations
 import json
 import math
 import os
+from typing import Any
 
 import numpy as np
 
@@ -71,7 +72,7 @@ def _fields(log) -> list[tuple[str, str, str]]:
 
 def choice_schema(log, with_fits: bool) -> dict:
     """The JSON schema of the messages :func:`write_foxglove_choices` writes for ``log``."""
-    props = {name: {"type": kind} for name, _, kind in _fields(log)}
+    props: dict[str, dict[str, Any]] = {name: {"type": kind} for name, _, kind in _fields(log)}
     props["trial"] = {"type": "integer"}
     optional = {n for n in props if n.startswith(("reward_", "info_"))} | {"condition"}
     if with_fits:
@@ -165,7 +166,7 @@ def write_foxglove_choices(log, path: str | os.PathLike, *, predictions=None,
         trial_of: dict[str, int] = {}
         messages = []
         for i in range(len(steps)):
-            msg = {}
+            msg: dict[str, Any] = {}
             for name, col, kind in fields:
                 v = _value(cols[col][i], kind)
                 if v is not None:
@@ -174,7 +175,7 @@ def write_foxglove_choices(log, path: str | os.PathLike, *, predictions=None,
             k = trial_of.get(subject, 0)
             trial_of[subject] = k + 1
             msg["trial"] = k
-            if p is not None and not math.isnan(p[i]):
+            if p is not None and logp is not None and not math.isnan(p[i]):
                 msg["p"], msg["logp"] = float(p[i]), float(logp[i])
                 if binary:
                     msg["p_1"] = float(p[i]) if msg["choice"] == 1 else 1.0 - float(p[i])

@@ -150,7 +150,8 @@ class _Ids:
     """Stable ids ``PREFIX-K`` for objects that do not move and may vanish."""
 
     def __init__(self, prefix: str):
-        self.prefix, self.known, self.next = prefix, {}, 0
+        self.prefix, self.next = prefix, 0
+        self.known: dict[tuple[bytes, int], str] = {}
 
     def of(self, objects: np.ndarray) -> list[str]:
         seen: dict[bytes, int] = {}
