@@ -28,8 +28,8 @@ def add_foxglove_options(p) -> None:
         "Foxglove output",
         description="modfit convert LOG --foxglove OUT.mcap [--routes R.csv | --fits FITS.csv]: "
         "a walkway-vr log as foxglove.PoseInFrame and foxglove.SceneUpdate messages, a choice "
-        "log (bandit, bimanual) as JSON messages per trial (docs/foxglove.md; needs "
-        "modfit[recordings])")
+        "log (bandit, bimanual) as JSON messages per trial (docs/foxglove.md; the walkway "
+        "output needs modfit[recordings])")
     g.add_argument("--foxglove", action="store_true",
                    help="write the log to OUT (.mcap) as messages Foxglove shows")
     g.add_argument("--routes", metavar="R.csv", default=None,
