@@ -1,11 +1,15 @@
 """Cost of reading CSV logs with every row checked and the file's own line numbers, in one run.
 
-modfit parses CSV tables with the standard ``csv`` module
-(:mod:`modfit.formats.csv_table`) instead of pandas' C parser, so that ragged
+A plain table (no quotes, blank lines, spaces or ragged rows: every log modfit
+writes) is read in bulk by pandas' C parser (:mod:`modfit.formats.csv_bulk`);
+any other table, and any refusal, goes through the checked parser, the standard
+``csv`` module row by row (:mod:`modfit.formats.csv_table`), so that ragged
 rows, short rows and duplicated names are refused at the file line an editor
-shows. This prints the time of both parsers on the same table and their ratio,
-then the whole ``read_csv_log`` (parse + schema checks) per 1e5 steps. Run:
-``python -m benchmarks.read_csv`` (``--quick`` for a smaller log).
+shows. This prints, per 1e5 steps: the checked table parser and pandas' C
+parser on the same table; the whole ``read_csv_log`` (parse + schema checks)
+with the bulk reader and with it switched off; and the bulk ``read_csv_log``'s
+steps per second. Run: ``python -m benchmarks.read_csv`` (``--quick`` for a
+smaller log).
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from pathlib import Path
 
 import pandas as pd
 
+import modfit.formats.csv_log as csv_log
 from benchmarks.timing import best_of
 from modfit.formats import write_log
 from modfit.formats.csv_log import read_csv_log
@@ -44,12 +49,21 @@ def main() -> None:
             repeats,
         )
         whole = best_of(lambda: read_csv_log(path), repeats)
+        bulk = csv_log.bulk_columns
+        csv_log.bulk_columns = lambda *a, **k: None
+        try:
+            checked = best_of(lambda: read_csv_log(path), repeats)
+        finally:
+            csv_log.bulk_columns = bulk
     per = 1e5 / n
     print(f"{n} steps, {len(log.steps.columns)} columns (best of {repeats})")
     print(f"  csv-module table parser (checked rows) : {ours * per:8.3f} s per 1e5 steps")
     print(f"  pandas C parser (unchecked)            : {theirs * per:8.3f} s per 1e5 steps")
     print(f"  ratio checked / pandas                 : {ours / theirs:8.2f}")
-    print(f"  read_csv_log (parse + schema checks)   : {whole * per:8.3f} s per 1e5 steps")
+    print(f"  read_csv_log, bulk reader              : {whole * per:8.3f} s per 1e5 steps")
+    print(f"  read_csv_log, checked parser only      : {checked * per:8.3f} s per 1e5 steps")
+    print(f"  ratio checked / bulk                   : {checked / whole:8.2f}")
+    print(f"  bulk read_csv_log                      : {n / whole:8.0f} steps per second")
 
 
 if __name__ == "__main__":

@@ -36,13 +36,14 @@ import numpy as np
 from modfit.formats.info_columns import infer_text
 from modfit.formats.validate import Column, is_info
 
-_NOT_PLAIN = ('"', " ", "\t", "\n\n")
+_NOT_PLAIN = (b'"', b" ", b"\t")  # a blank line has no commas: _lines_of_equal_width refuses it
 _EXACT = 2.0**53
 
 
-def _lines_of_equal_width(text: str, n_cells: int) -> int | None:
-    """The number of lines of ``text`` if every one holds ``n_cells - 1`` commas, else None."""
-    data = np.frombuffer(text.encode("utf-8"), dtype=np.uint8)
+def _lines_of_equal_width(raw: bytes, n_cells: int) -> int | None:
+    """The number of lines of ``raw`` if every one holds ``n_cells - 1`` commas (so none is
+    blank), else None."""
+    data = np.frombuffer(raw, dtype=np.uint8)
     ends = np.flatnonzero(data == 10)
     if data.size and data[-1] != 10:
         ends = np.r_[ends, data.size]
@@ -71,20 +72,21 @@ def bulk_columns(text: str, kinds: dict[str, Column]) -> tuple[list[str], dict] 
     """
     import pandas as pd
 
-    if "\r" in text:
-        if text.count("\r") != text.count("\r\n"):
+    raw = text.encode("utf-8")
+    if b"\r" in raw:
+        if raw.count(b"\r") != raw.count(b"\r\n"):
             return None
-        text = text.replace("\r\n", "\n")
-    if any(s in text for s in _NOT_PLAIN) or text.startswith("\n"):
+        raw = raw.replace(b"\r\n", b"\n")
+    if any(s in raw for s in _NOT_PLAIN):
         return None
-    header = text.split("\n", 1)[0].split(",")
+    header = raw.split(b"\n", 1)[0].decode("utf-8").split(",")
     if len(set(header)) != len(header) or not all(h in kinds or is_info(h) for h in header):
         return None
-    n_lines = _lines_of_equal_width(text, len(header))
-    if n_lines is None or n_lines < 2:
+    n_lines = _lines_of_equal_width(raw, len(header))
+    if n_lines is None or n_lines < 2 or len(header) < 2:
         return None
-    as_text = {h: str for h in header if h in kinds and kinds[h].kind == "str"}
-    frame = pd.read_csv(io.StringIO(text), dtype=as_text, keep_default_na=False,
+    as_text = {h: object for h in header if h in kinds and kinds[h].kind == "str"}
+    frame = pd.read_csv(io.BytesIO(raw), dtype=as_text, keep_default_na=False,
                         na_values=[""], low_memory=False, engine="c")
     if len(frame) != n_lines - 1:
         return None
@@ -113,7 +115,7 @@ def bulk_columns(text: str, kinds: dict[str, Column]) -> tuple[list[str], dict] 
             continue
         columns[name] = values
     if again:
-        texts = pd.read_csv(io.StringIO(text), usecols=again, dtype=str, keep_default_na=False,
+        texts = pd.read_csv(io.BytesIO(raw), usecols=again, dtype=object, keep_default_na=False,
                             na_values=[""], low_memory=False, engine="c")
         for name in again:
             cells = _text(texts[name])

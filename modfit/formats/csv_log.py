@@ -104,7 +104,7 @@ def read_csv_log(path: str | os.PathLike) -> BehaviourLog:
     f = io.StringIO(read_text(path), newline="")
     meta = _read_header(f, path)
     rest = f.read()
-    if not rest.strip():
+    if not rest or rest.isspace():
         raise LogFormatError(path, "expected a CSV header line after the metadata", row=3)
     bulk = bulk_columns(rest, {c.name: c for c in canonical_columns(meta)})
     if bulk is not None:
