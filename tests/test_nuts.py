@@ -248,3 +248,28 @@ def test_ctrl_c_while_sampling_raises():
         sample_posterior(dataclasses.replace(spec, loglik_grad=slow_grad), toy_datasets(2),
                          chains=2, draws=20000, tune=500, seed=0, progress=False)
     assert calls["n"] < 20000, calls  # stopped soon, not at the end of 2 x 20500 draws
+
+
+def test_outside_a_terminal_progress_is_a_line_on_stderr(monkeypatch, capsys):
+    # pytest's captured stderr is not a terminal: nutpie's display would show nothing there
+    monkeypatch.setenv("TQDM_MININTERVAL", "0")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)  # 50 draws: diagnostics complain
+        sample_posterior(rate_mean_spec(), toy_datasets(2, 20),
+                         **{**SETTINGS, "progress": True, "draws": 50, "tune": 50})
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("NUTS: ")]
+    assert lines and "gradient evaluations so far (2 chains x (50 tuning + 50 draws))" in lines[0]
+    calls = [int(ln.split(", ")[1].split()[0].replace(",", "")) for ln in lines]
+    assert calls == sorted(calls) and calls[-1] >= 100  # at least one per draw
+
+
+def test_progress_lines_come_at_most_every_interval():
+    import io
+
+    from modfit.fitting.nuts import LogProgress
+
+    out = io.StringIO()
+    log = LogProgress(1, 10, 10, every=3600.0, stream=out)
+    for _ in range(1000):
+        log.tick()
+    assert out.getvalue() == "" and log.calls == 1000

@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 import time
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -54,6 +55,32 @@ def _variables(density) -> tuple[list[str], list[tuple[int, ...]], dict[str, tup
     return names, shapes, dims
 
 
+class LogProgress:
+    """Progress lines of a NUTS run outside a terminal: time and gradient evaluations so far.
+
+    nutpie reports draws only to a terminal or a notebook; what modfit can see from
+    outside the sampler is its own log density's calls (one per gradient evaluation,
+    over every chain).
+    """
+
+    def __init__(self, chains: int, tune: int, draws: int, every: float | None = None,
+                 stream=None):
+        self.every = float(os.environ.get("TQDM_MININTERVAL", "30")) if every is None else every
+        self.stream = stream
+        self.what = f"{chains} chain{'s' if chains != 1 else ''} x ({tune} tuning + {draws} draws)"
+        self.calls = 0
+        self.t0 = time.monotonic()
+        self.last = self.t0
+
+    def tick(self) -> None:
+        self.calls += 1
+        now = time.monotonic()
+        if now - self.last >= self.every:
+            self.last = now
+            print(f"NUTS: {now - self.t0:.0f} s, {self.calls:,} gradient evaluations so far "
+                  f"({self.what})", file=self.stream or sys.stderr, flush=True)
+
+
 def run_nuts(
     density,
     *,
@@ -79,7 +106,10 @@ def run_nuts(
     cores : int, optional
         Chains run at once (default: ``min(chains, os.cpu_count())``).
     progress : bool
-        nutpie's progress display, one line per chain.
+        nutpie's progress display, one line per chain, in a terminal; outside one
+        (a log file, a pipe), where that display shows nothing, a line on stderr at
+        most every ``TQDM_MININTERVAL`` seconds (default 30) with the time so far and
+        the gradient evaluations made (:class:`LogProgress`).
     target_accept, maxdepth
         NUTS step-size target and tree-depth limit (nutpie's and Stan's
         defaults, 0.8 and 10).
@@ -95,9 +125,14 @@ def run_nuts(
     check_sampler_settings(chains, draws, tune)
     names, shapes, dims = _variables(density)
     n_dim = density.n_dim
+    log = LogProgress(chains, tune, draws) if progress and not sys.stderr.isatty() else None
+    if log is not None:
+        progress = False  # nutpie's display is for terminals
 
     def make_logp_fn():
         def logp(u, **_):
+            if log is not None:
+                log.tick()
             try:
                 v, g = density.logp_grad(np.asarray(u, dtype=float))
             except (FloatingPointError, ZeroDivisionError, OverflowError):
