@@ -343,19 +343,33 @@ def _read_fits(fits, model, source: str | None) -> _Fits:
 def _trials(folder_or_trials, subjects=None) -> tuple[str, dict[str, WalkwayTrial]]:
     """``{file stem: trial}``; from a folder, of ``subjects`` only (None: all)."""
     trials: list
+    named = None
     if isinstance(folder_or_trials, str | Path):
         where = str(folder_or_trials)
         trials = list(read_walkway_trials(folder_or_trials, subjects=subjects).values())
     elif isinstance(folder_or_trials, Mapping):
         where, trials = "the trials given", list(folder_or_trials.values())
+        if all(isinstance(k, str) for k in folder_or_trials):
+            named = list(folder_or_trials)
     else:
         where, trials = "the trials given", list(folder_or_trials)
-    by_name = {}
-    for t in trials:
+    by_name: dict[str, WalkwayTrial] = {}
+    for k, t in enumerate(trials):
         if not isinstance(t, WalkwayTrial):
             raise TypeError(f"expected WalkwayTrial objects, got {type(t).__name__}")
-        by_name[t.file.stem] = t
+        name = named[k] if named is not None else t.file.stem
+        if name in by_name:  # two trials under one name: a query could not say which
+            raise UserError(f"{where}: two trials are named {name!r} ({by_name[name].file} "
+                            f"and {t.file}); name them apart (a dict of name -> trial)")
+        by_name[name] = t
     return where, by_name
+
+
+def recording_trial_names(trials: Mapping) -> dict[str, WalkwayTrial]:
+    """``{SUBJECT_TRIAL_TASK: trial}`` of trials read from recordings
+    (:func:`~modfit.formats.recording_log.read_recording_trials`): the names the
+    ``.data`` files have, since several trials can share one recording file."""
+    return {f"{t.subject}_{t.trial}_{t.task}": t for t in trials.values()}
 
 
 def predict_routes(
@@ -368,7 +382,9 @@ def predict_routes(
     folder_or_trials : str, Path, dict or iterable of WalkwayTrial
         A walkway VR folder (``subjSS/SS_TRIAL_TASK.data``), one subject's
         folder, or trials read by
-        :func:`~modfit.formats.walkway_trials.read_walkway_trials`.
+        :func:`~modfit.formats.walkway_trials.read_walkway_trials` (each named
+        by its file's name) or given as a dict ``{name: trial}`` (e.g.
+        :func:`recording_trial_names` of a recording's trials).
     fits : DataFrame, FitResult, str or Path
         The fits (``modfit fit FOLDER --by-condition``; a FITS.csv read back,
         or its path). Rows with a non-empty ``error`` are not used.

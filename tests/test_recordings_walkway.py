@@ -252,3 +252,42 @@ def test_commands_convert_and_fit_a_recording(data, tmp_path, capsys):
     assert main(["predict", str(rec), "--map", str(m), "--fits", str(fits),
                  "--out", str(pred)]) == 0
     assert len(pd.read_csv(pred)) > 0
+
+
+def test_route_queries_on_a_recording_equal_those_on_its_data_files(data, tmp_path):
+    # one recording holds both trials: they are named SUBJECT_TRIAL_TASK, as the .data files;
+    # each query names the same samples by each source's own lines
+    folder, trials = data
+    rec = tmp_path / "subject31.mcap"
+    rw.write_json(rec, trials, knots)
+    m = write_map(tmp_path, "json", doc_map("json-walkway"))
+    fits = tmp_path / "fits.csv"
+    assert main(["fit", str(folder), "--by-condition", "--starts", "1", "--no-progress",
+                 "--out", str(fits)]) == 0
+    from_rec = read_recording_trials(rec, m)
+
+    def queries(path, lines_of):
+        rows = [(f"{t.subject}_{t.trial}_{t.task}", lines_of(t)[o], lines_of(t)[o + n])
+                for t in trials for o, n in ((5, 10), (20, 15))]
+        pd.DataFrame(rows, columns=["trial", "origin", "target"]).to_csv(path, index=False)
+        return path
+
+    q_data = queries(tmp_path / "q_data.csv", lambda t: t.lines)
+    q_rec = queries(tmp_path / "q_rec.csv", lambda t: from_rec[(t.subject, t.trial)].lines)
+    r_data, r_rec = tmp_path / "r_data.csv", tmp_path / "r_rec.csv"
+    assert main(["predict", str(folder), "--fits", str(fits), "--queries", str(q_data),
+                 "--out", str(r_data)]) == 0
+    assert main(["predict", str(rec), "--map", str(m), "--fits", str(fits), "--queries",
+                 str(q_rec), "--out", str(r_rec)]) == 0
+    a, b = pd.read_csv(r_data), pd.read_csv(r_rec)
+    assert len(a) == len(b) == 4
+    np.testing.assert_allclose(b[["x", "z"]], a[["x", "z"]], atol=1e-9)
+
+
+def test_two_trials_under_one_name_are_refused():
+    import modfit.routes as routes
+    from modfit.errors import UserError
+
+    t = read_walkway_trial(Path(VR) / "subj31" / TRIALS[0])
+    with pytest.raises(UserError, match="two trials are named '31_11_4'"):
+        routes._trials([t, dataclasses.replace(t, trial=99)])

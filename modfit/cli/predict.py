@@ -140,17 +140,16 @@ def run(args) -> int:
 
 
 def run_routes(args) -> int:
-    """``modfit predict FOLDER --fits FITS.csv --queries Q.csv --out R.csv``."""
+    """``modfit predict FOLDER --fits FITS.csv --queries Q.csv --out R.csv`` (or a recording
+    and ``--map MAP.toml`` instead of the folder)."""
 
     from modfit.cli.options import output_path
     from modfit.formats.atomic import atomic_write
     from modfit.routes import RouteFallback, predict_routes
 
     out = output_path(args.out, args.force, suffixes=(".csv",))
-    if args.map is not None:
-        raise UserError("--queries reads a walkway VR folder; route prediction from a "
-                        "recording read with --map is not there yet (convert it, and use "
-                        "'modfit predict OUT.csv --fits' for per-step predictions)")
+    if args.allow_truncated and args.map is None:
+        raise UserError("--allow-truncated is for a recording read with --map")
     if args.format not in (None, "walkway-vr"):
         raise UserError(f"--format {args.format}: route prediction (--queries) reads a walkway "
                         "VR folder (--format walkway-vr, or leave it out)")
@@ -158,8 +157,15 @@ def run_routes(args) -> int:
     if task is not None and task != "walkway-vr":
         raise UserError(f"--fits {args.fits}: the fits were made on a {task!r} log; route "
                         "prediction needs fits of a walkway VR folder")
+    trials = args.log
+    if args.map is not None:  # the recording's trials, named SUBJECT_TRIAL_TASK
+        from modfit.formats.recording_log import read_recording_trials
+        from modfit.routes import recording_trial_names
+
+        trials = recording_trial_names(read_recording_trials(
+            args.log, args.map, allow_truncated=args.allow_truncated))
     table = _warnings_to_stderr(
-        lambda: predict_routes(args.log, fits, args.queries, model=args.model, source=args.fits),
+        lambda: predict_routes(trials, fits, args.queries, model=args.model, source=args.fits),
         notices=RouteFallback)
     with atomic_write(out) as f:
         table.to_csv(f, index=False)
