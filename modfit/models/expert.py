@@ -30,7 +30,7 @@ Which modules are active:
 from __future__ import annotations
 
 import numbers
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from itertools import combinations
 from types import SimpleNamespace
 from typing import TYPE_CHECKING
@@ -39,6 +39,7 @@ import numpy as np
 
 from modfit.errors import ModelSpecError
 from modfit.kernels import expert as kernels
+from modfit.models.expert_data import ExpertData
 from modfit.models.expert_likelihood import ExpertLikelihood, tabular_unit_values
 from modfit.models.parameters import Parameter
 from modfit.models.spec import ModelSpec
@@ -79,50 +80,18 @@ def distances_after_turns(
     ``step_len`` in direction ``turn`` the distance follows the law of cosines;
     it is floored at 0. NaN (no object) stays NaN.
     """
+    from modfit.tasks.walkway_geometry import distance_after_move
+
     d_edge = np.asarray(d_edge, dtype=float)[:, None]
-    angle = np.radians(np.asarray(angle_deg, dtype=float))[:, None]
-    turns = np.radians(np.asarray(turns_deg, dtype=float))[None, :]
     if path:
         centre = np.sqrt(np.maximum(d_edge + half_width, 0.0) ** 2 + lookahead**2)
         r = 0.0
     else:
         centre = np.maximum(d_edge + radius, 0.0)
         r = radius
-    d2 = centre**2 + step_len**2 - 2.0 * centre * step_len * np.cos(angle - turns)
-    return np.maximum(np.sqrt(np.maximum(d2, 0.0)) - r, 0.0)
-
-
-@dataclass
-class ExpertData:
-    """One subject's (or subject-condition's) steps as the expert kernels read them."""
-
-    D: np.ndarray  # [T, M, A]
-    active: np.ndarray  # [T, M] bool
-    actions: np.ndarray  # [T] int64
-    episode: np.ndarray  # [T] int64, 0.. within this data
-    turns: np.ndarray  # [A] degrees
-    modules: tuple[str, ...]
-    instructed: np.ndarray  # [T, M] bool: the log's active sets
-    subject: str = ""
-    frame: pd.DataFrame | None = field(default=None, repr=False)
-    # value-iteration variant: each module's state bin and its MDP ([M, S, A])
-    tab_states: np.ndarray | None = field(default=None, repr=False)
-    mdp_next: np.ndarray | None = field(default=None, repr=False)
-    mdp_reach: np.ndarray | None = field(default=None, repr=False)
-    mdp_terminal: np.ndarray | None = field(default=None, repr=False)
-    # the likelihood's intermediates at their last parameters: fresh in every new
-    # ExpertData (also from dataclasses.replace), not pickled; arrays are read-only once prepared
-    cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
-
-    @property
-    def n_obs(self) -> int:
-        return int(self.actions.shape[0])
-
-    def episode_index(self) -> np.ndarray:
-        return self.episode
-
-    def __getstate__(self) -> dict:
-        return {**self.__dict__, "cache": {}}
+    after = distance_after_move(centre, np.asarray(angle_deg, dtype=float)[:, None],
+                                np.asarray(turns_deg, dtype=float)[None, :], step_len)
+    return np.maximum(after - r, 0.0)
 
 
 def geometry_settings(meta) -> dict:

@@ -22,7 +22,7 @@ from modfit.kernels import expert as kernels
 from modfit.kernels import expert_grad as grad_kernels
 
 if TYPE_CHECKING:
-    from modfit.models.expert import ExpertData
+    from modfit.models.expert_data import ExpertData
 
 VI_TOL = 1e-10  # modfit's value-iteration stopping rule: largest change of Qunit
 VI_MAX_ITER = 2000

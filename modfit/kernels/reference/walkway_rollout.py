@@ -1,4 +1,9 @@
-"""Plain-Python reference of :mod:`modfit.kernels.walkway_rollout`, from the public geometry."""
+"""Plain-Python reference of :mod:`modfit.kernels.walkway_rollout`, from the reference geometry.
+
+The geometry is :mod:`modfit.kernels.reference.tasks.geometry`'s (the plain-Python
+reference of the compiled geometry), and a module's distance after each candidate
+turn is the law of cosines written out, as the expert models state it.
+"""
 
 from __future__ import annotations
 
@@ -6,9 +11,16 @@ import math
 
 import numpy as np
 
+from modfit.kernels.reference.tasks.geometry import nearest_object, nearest_path, segment_hits
 from modfit.kernels.walkway_rollout import OBSTACLE, PATH
-from modfit.models.expert import distances_after_turns
-from modfit.tasks.walkway_geometry import nearest_path_point
+
+
+def _after_turns(centre: float, angle_deg: float, turns_deg, step: float, radius: float):
+    """Edge distance to a point at polar ``(centre, angle)`` after a step in each turn's
+    direction, floored at 0."""
+    rel = np.radians(angle_deg - np.asarray(turns_deg, dtype=float))
+    d2 = centre * centre + step * step - 2.0 * centre * step * np.cos(rel)
+    return np.maximum(np.sqrt(np.maximum(d2, 0.0)) - radius, 0.0)
 
 
 def rollout_reference(walker, scene, start, heading0: float, speed: float,
@@ -16,8 +28,9 @@ def rollout_reference(walker, scene, start, heading0: float, speed: float,
     """Plain-Python reference of :func:`rollout_kernel` (same arguments, same returns + xy)."""
     from scipy.special import softmax
 
-    from modfit.tasks.walkway_geometry import nearest_object, segment_hits
-
+    targets = [tuple(map(float, p)) for p in np.asarray(scene.targets, float).reshape(-1, 2)]
+    obstacles = [tuple(map(float, p)) for p in np.asarray(scene.obstacles, float).reshape(-1, 2)]
+    waypoints = [tuple(map(float, p)) for p in np.asarray(scene.waypoints, float).reshape(-1, 2)]
     t_alive = np.ones(len(scene.targets), dtype=bool)
     o_alive = np.ones(len(scene.obstacles), dtype=bool)
     pos = np.array(start, dtype=float)
@@ -30,19 +43,18 @@ def rollout_reference(walker, scene, start, heading0: float, speed: float,
         D = np.full((len(walker.kinds), len(walker.turns_deg)), np.nan)
         for m, kind in enumerate(walker.kinds):
             if kind == PATH:
-                _, _, d, a = nearest_path_point(pos, heading, scene.waypoints, walker.half_width,
-                                                walker.lookahead)
-                D[m] = distances_after_turns([d], [a], walker.turns_deg, walker.feature_step,
-                                             path=True, half_width=walker.half_width,
-                                             lookahead=walker.lookahead)[0]
+                _, _, d, a = nearest_path(tuple(pos), heading, waypoints, walker.half_width,
+                                          walker.lookahead)
+                centre = math.hypot(max(d + walker.half_width, 0.0), walker.lookahead)
+                D[m] = _after_turns(centre, a, walker.turns_deg, walker.feature_step, 0.0)
                 continue
-            objs, alive, r = ((scene.obstacles, o_alive, walker.obstacle_radius)
+            objs, alive, r = ((obstacles, o_alive, walker.obstacle_radius)
                               if kind == OBSTACLE else
-                              (scene.targets, t_alive, walker.target_radius))
-            k, d, a = nearest_object(pos, heading, objs, r, alive)
+                              (targets, t_alive, walker.target_radius))
+            k, d, a = nearest_object(tuple(pos), heading, objs, list(alive), r)
             if k >= 0:
-                D[m] = distances_after_turns([d], [a], walker.turns_deg, walker.feature_step,
-                                             radius=r)[0]
+                D[m] = _after_turns(max(d + r, 0.0), a, walker.turns_deg, walker.feature_step,
+                                    r)
         U = walker.kappa * walker.costurn + np.nansum(
             (walker.w * walker.sign)[:, None] * np.exp(D * walker.log_gamma[:, None]), axis=0)
         if greedy:
@@ -54,10 +66,12 @@ def rollout_reference(walker, scene, start, heading0: float, speed: float,
         heading += walker.turns_deg[choice]
         new = pos + speed * np.array([math.cos(math.radians(heading)),
                                       math.sin(math.radians(heading))])
-        hit = segment_hits(pos, new, scene.targets, walker.target_radius, t_alive)
+        hit = np.array(segment_hits(tuple(pos), tuple(new), targets, list(t_alive),
+                                    walker.target_radius), dtype=bool)
         n_t += int(hit.sum())
         t_alive &= ~hit
-        hit = segment_hits(pos, new, scene.obstacles, walker.obstacle_radius, o_alive)
+        hit = np.array(segment_hits(tuple(pos), tuple(new), obstacles, list(o_alive),
+                                    walker.obstacle_radius), dtype=bool)
         n_o += int(hit.sum())
         o_alive &= ~hit
         pos = new
