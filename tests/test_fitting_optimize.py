@@ -250,7 +250,11 @@ def test_fit_subjects_tables(gauss_result):
     head = ["subject", "model", "mu", "sigma", "se_mu", "se_sigma", "loglik", "n_obs", "k",
             "aic", "bic", "lme", "converged", "at_bound", "n_starts"]
     assert list(r.subjects_.columns[: len(head)]) == head
-    assert r.loglik_.sum() == pytest.approx(r.subjects_["loglik"].sum())
+    # the log-likelihood at each subject's estimates, computed again from the data
+    for s, y in ds.items():
+        want = gauss_ll(np.array([r.params_.loc[s, "mu"], r.params_.loc[s, "sigma"]]), y)
+        assert r.loglik_.loc[s] == pytest.approx(want, rel=1e-9)
+        assert r.subjects_.set_index("subject").loc[s, "loglik"] == pytest.approx(want, rel=1e-9)
     assert r.settings_["seed"] == 11 and r.settings_["method"] == "mle"
     text = r.summary()
     for word in ("gauss", "mle", "mu", "sigma", "converged: 6/6", "sum BIC"):

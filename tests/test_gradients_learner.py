@@ -1,6 +1,7 @@
 """Exact gradients of the learner likelihood: the dual-number reference, finite differences."""
 
 import functools
+import zlib
 
 import numpy as np
 import pytest
@@ -144,7 +145,7 @@ def test_every_learner_model_gradient_matches_finite_differences(name):
     log = model_log(name)
     spec = model.spec(log.meta)
     data = model.prepare(log, log.subjects[0])
-    rng = np.random.default_rng(abs(hash(name)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(name.encode()))  # the same in every process
     assert spec.loglik_grad is not None
     for free in free_sets(model):
         theta = spec.defaults.copy()

@@ -1,7 +1,7 @@
 """NUTS on the registered learner models and the bundled log, against MAP and EB.
 
-Runs once the models carry their exact gradient (issue 8); until then each
-test is skipped, saying so.
+The models carry their exact gradient: a model without one fails here (it
+would otherwise fall back to finite differences, or be refused by NUTS).
 """
 
 from __future__ import annotations
@@ -29,8 +29,7 @@ FIXED = {"beta": 0.3}  # the generating value (datasets/README.md)
 @pytest.fixture(scope="module")
 def log():
     log = read_log(BUNDLED)
-    if get_model(MODEL).spec(log.meta).loglik_grad is None:
-        pytest.skip(f"{MODEL} has no exact gradient yet (issue 8)")
+    assert get_model(MODEL).spec(log.meta).loglik_grad is not None, f"{MODEL}: no exact gradient"
     return log
 
 

@@ -71,7 +71,6 @@ def _env() -> dict:
     return env
 
 
-@pytest.mark.skipif(not MODFIT.exists(), reason=f"no modfit command beside {sys.executable}")
 def _run_all(commands, clone) -> list[str]:
     failed = []
     for command in commands:
@@ -93,8 +92,9 @@ def test_every_readme_command_runs_as_written(clone):
 
 
 @pytest.mark.skipif(not MODFIT.exists(), reason=f"no modfit command beside {sys.executable}")
-@pytest.mark.skipif(not SHARED.is_dir(), reason=f"the walkway VR data is not at {SHARED}/data/"
-                    "walkway-vr, where the README's walkway commands read it")
+@pytest.mark.skipif(not SHARED.is_dir() and not os.environ.get("CI"),
+                    reason=f"the walkway VR data is not at {SHARED}/data/walkway-vr, where the "
+                    "README's walkway commands read it (in CI, where it must be, this fails)")
 def test_the_readme_walkway_commands_run_as_written(clone):
     failed = _run_all(["mkdir -p tour", *WALKWAY], clone)
     assert not failed, "\n\n".join(failed)

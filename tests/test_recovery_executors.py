@@ -63,10 +63,7 @@ def test_bad_scheduler_address_is_refused():
 
 def test_dask_local_cluster_runs_items_with_unique_keys():
     pytest.importorskip("distributed")
-    try:
-        ex = make_executor("dask", workers=1)
-    except Exception as exc:  # pragma: no cover - a sandbox without sockets
-        pytest.skip(f"distributed cannot start a local cluster here: {exc!r}")
+    ex = make_executor("dask", workers=1)  # a failure to start is a failure, not a skip
     with ex:
         # equal items must still run (and be reported) separately: pure=False
         got = sorted(ex.map(slow_square, [2, 2, 3]))

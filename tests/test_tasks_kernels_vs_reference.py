@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from modfit.kernels.reference.tasks import foraging as ref_forage
@@ -83,16 +83,14 @@ def test_foraging_hand_worked():
 @given(seed=st.integers(0, 2**31), n_food=st.integers(0, 4), n_pred=st.integers(0, 2),
        action=st.integers(0, 7), move_pred=st.booleans(), respawn=st.integers(0, 3))
 def test_foraging_step(seed, n_food, n_pred, action, move_pred, respawn):
-    if n_food + n_pred == 0:
-        return
+    assume(n_food + n_pred > 0)
     rng = np.random.default_rng(seed)
     placed = rng.choice(25, size=n_food + n_pred + 1, replace=False)
     agent, objects = int(placed[0]), placed[1:].astype(np.int64)
     if rng.random() < 0.5 and n_food:  # put the agent next to a food it may step on
         agent = int(objects[0])
         agent = forage.move_agent(agent, (action + 4) % 8)
-        if agent in objects[1:]:
-            return
+        assume(agent not in objects[1:])
     is_pred = np.array([False] * n_food + [True] * n_pred)
     draws = np.random.default_rng(seed + 1)
     draws_ref = copy.deepcopy(draws)
