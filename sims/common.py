@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from modfit.common import jsonable
-from modfit.formats.atomic import atomic_write
+from modfit.formats.atomic import atomic_write, write_frame_csv
 
 
 def resolve(settings: dict, quick: bool = False) -> dict:
@@ -79,15 +79,6 @@ def fingerprint(obj: Any) -> str:
     """A short stable hash of a JSON-able object (a job's arguments)."""
     text = json.dumps(jsonable(obj, other="error"), sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def rep_seeds(seed: int, n_reps: int) -> list[np.random.SeedSequence]:
-    """One child seed per repetition: ``SeedSequence(seed).spawn(n_reps)``.
-
-    Every condition of a study uses the same repetition seeds (common random
-    numbers: the conditions differ in the agent's settings only).
-    """
-    return np.random.SeedSequence(seed).spawn(n_reps)
 
 
 def _save_npz(path: Path, arrays: dict[str, np.ndarray], fp: str) -> None:
@@ -280,9 +271,8 @@ def study_runner(
 
 
 def write_csv(frame, path: str | os.PathLike) -> None:
-    """Write a pandas DataFrame as CSV, atomically."""
-    with atomic_write(path) as f:
-        frame.to_csv(f, index=False, float_format="%.6g")
+    """Write a pandas DataFrame as CSV (6 significant digits), atomically."""
+    write_frame_csv(frame, path, float_format="%.6g")
 
 
 def write_json(obj: Any, path: str | os.PathLike) -> None:

@@ -83,3 +83,10 @@ def atomic_path(path: str | os.PathLike) -> Iterator[str]:
         with contextlib.suppress(OSError):
             os.remove(tmp)
         raise
+
+
+def write_frame_csv(frame, path: str | os.PathLike, *, index: bool = False,
+                    float_format: str | None = None) -> None:
+    """Write a pandas DataFrame as CSV, atomically (:func:`atomic_write`)."""
+    with atomic_write(path, "w") as f:
+        frame.to_csv(f, index=index, float_format=float_format)

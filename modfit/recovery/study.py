@@ -338,7 +338,6 @@ def run_study(
 
 def write_csv(df: pd.DataFrame, path: Path, index: bool = False) -> None:
     """Write ``df`` to ``path`` atomically."""
-    from modfit.formats.atomic import atomic_write
+    from modfit.formats.atomic import write_frame_csv
 
-    with atomic_write(path, "w") as fh:
-        fh.write(df.to_csv(index=index))
+    write_frame_csv(df, path, index=index)
