@@ -7,7 +7,7 @@ circular mean of its turn distribution; the lapse, uniform, does not move it)
 and beside the same walker with the module's term left out, which shows what
 the module adds. Steps are chosen by rules fixed before the run:
 
-- targets: the nearest target in view (the walker's +-``FOV_DEG``) at a centre
+- targets: the nearest target in view (the walker's +-``TARGET_FOV_DEG``) at a centre
   distance of 0.2-3 m and at least 5 degrees off the heading; a turn toward it
   counts positive;
 - obstacles: the nearest obstacle in view at 0.2-2.5 m, within 40 degrees of

@@ -22,7 +22,8 @@ from modfit.models.registry import get_model
 MODEL = get_model("walkway-walker-attend")
 NEAREST = get_model("walkway-walker")
 RADII = mw._radii()
-FOV = math.radians(mw.FOV_DEG)
+FOV = math.radians(mw.TARGET_FOV_DEG)  # objects_in_view's field, one kind
+FOVS = mw.fields_of_view()  # the walk's fields, by kind
 
 
 @pytest.fixture(scope="module")
@@ -185,7 +186,7 @@ def test_attending_walk_matches_reference(sampled, seed):
     for fn in (kw.walker_walk, ref.walker_walk):
         xy, hh = np.full((n + 1, 2), np.nan), np.full(n + 1, np.nan)
         res = fn(th, mw.GRID, wp[0, 0], wp[0, 1], 0.0, 0.0, 0.2, 0.2, 0.0, T, O, wx, wz, cum,
-                 n, sampled, u, z, FOV, mw.VIEW_RANGE, True, RADII, mw.PROGRESS_BACK,
+                 n, sampled, u, z, FOVS, mw.VIEW_RANGE, True, RADII, mw.PROGRESS_BACK,
                  mw.PROGRESS_AHEAD, mw.PROGRESS_JUMP, mw.MOVE_MIN, mw.HEADING_MIN, 0.5, True,
                  att0, au, xy, hh)
         out.append((res, xy, hh))

@@ -25,7 +25,8 @@ VR = REPO.parent / "shared" / "data" / "walkway-vr"
 needs_data = pytest.mark.skipif(not VR.is_dir(), reason=f"walkway VR data not found at {VR}")
 MODEL = mw.WalkerModel()
 RADII = mw._radii()
-FOV = math.radians(mw.FOV_DEG)
+FOV = math.radians(mw.TARGET_FOV_DEG)  # objects_in_view's field, one kind
+FOVS = mw.fields_of_view()  # the walk's fields, by kind
 FAST = settings(max_examples=40, deadline=None)
 
 
@@ -389,21 +390,44 @@ def test_heading_utilities_by_hand():
     th = _theta(w_path=2.0, kappa=3.0, rho=0.5, w_target=8.0, gamma_target=0.5,
                 w_obstacle=256.0, gamma_obstacle=0.25)
     r, phi_path = math.pi / 2, 0.0  # last turn 90 deg: persistence centred on rho r = 45 deg
-    # edge distances after the step (3-4-5 triangles):
-    #   target:   ahead 4-3-1 = 0, left/right 5-1 = 4, back 4+3-1 = 6
-    #   obstacle: ahead/back 5-0.5 = 4.5, left 4-3-0.5 = 0.5, right 4+3-0.5 = 6.5
+    # target: edge distance from the step's end (3-4-5 triangles):
+    #   ahead 4-3-1 = 0, left/right 5-1 = 4, back 4+3-1 = 6
+    # obstacle: the step's closest approach to its centre, minus its radius:
+    #   ahead, back and right pass nearest at the start: 4-0.5 = 3.5; left ends 1 m short: 0.5
     # target   8 * 0.5 ** d:    8, 1/2, 1/8, 1/2
-    # obstacle 256 * 0.25 ** d: 256 / 2**9 = 1/2, 256 / 2 = 128, 1/2, 256 / 2**13 = 1/32
+    # obstacle 256 * 0.25 ** d: 256 / 2**7 = 2, 256 / 2 = 128, 2, 2
     # path 2 cos(a):            2, 0, -2, 0
     # persistence 3 cos(a - 45 deg): 3/sqrt2, 3/sqrt2, -3/sqrt2, -3/sqrt2
     q = 3.0 / math.sqrt(2.0)
-    want = [2 + q + 8 - 0.5, 0 + q + 0.5 - 128, -2 - q + 0.125 - 0.5, 0 - q + 0.5 - 1 / 32]
+    want = [2 + q + 8 - 2, 0 + q + 0.5 - 128, -2 - q + 0.125 - 2, 0 - q + 0.5 - 2]
     U = np.empty(4)
     kw.heading_utilities(th, grid, 3.0, r, phi_path, c, phi, kind, 2, radii, U)
     np.testing.assert_allclose(U, want, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(
         ref.heading_utilities(th, grid, 3.0, r, phi_path, c, phi, kind, radii), want,
         rtol=1e-12, atol=1e-12)
+
+
+def test_a_move_into_an_obstacle_costs_more_the_deeper_it_cuts():
+    # an obstacle 1 m ahead (radius 0.5) and a 2 m planned move: straight on passes through
+    # its centre (closest approach 0, d = -0.5: 16 * 0.25 ** -0.5 = 32); 30 degrees off it
+    # passes sin(30) = 0.5 m from the centre (d = 0, the edge: 16); 90 degrees off, the move
+    # starts at its nearest point (d = 1 - 0.5: 8); with targets, reaching the disc is d = 0
+    grid = np.array([0.0, math.pi / 6, math.pi / 2])
+    radii = np.empty(2)
+    radii[kw.TARGET], radii[kw.OBSTACLE] = 0.5, 0.5
+    th = _theta(w_path=0.0, kappa=0.0, w_obstacle=16.0, gamma_obstacle=0.25, w_target=16.0,
+                gamma_target=0.25)
+    U = np.empty(3)
+    one = (np.array([1.0]), np.array([0.0]))
+    kw.heading_utilities(th, grid, 2.0, 0.0, 0.0, *one, np.array([kw.OBSTACLE]), 1, radii, U)
+    np.testing.assert_allclose(U, [-32.0, -16.0, -8.0], rtol=1e-12)
+    np.testing.assert_allclose(ref.heading_utilities(th, grid, 2.0, 0.0, 0.0, *one,
+                                                     np.array([kw.OBSTACLE]), radii),
+                               [-32.0, -16.0, -8.0], rtol=1e-12)
+    # the target's end point distance: ahead ends 1 m past its centre (d = 0.5: 8)
+    kw.heading_utilities(th, grid, 2.0, 0.0, 0.0, *one, np.array([kw.TARGET]), 1, radii, U)
+    assert U[0] == pytest.approx(8.0, rel=1e-12)
 
 
 @FAST
@@ -486,7 +510,7 @@ def _walk(fn, th, state, n, targets=None, obstacles=None, waypoints=((0, 0), (10
     xy, hh = np.full((n + 1, 2), np.nan), np.full(n + 1, np.nan)
     res = fn(th, mw.GRID, *state, targets, obstacles, wx, wz, cum, n, sampled,
              np.zeros(n) if uniforms is None else uniforms,
-             np.zeros(n) if normals is None else normals, FOV, mw.VIEW_RANGE, nearest, RADII,
+             np.zeros(n) if normals is None else normals, FOVS, mw.VIEW_RANGE, nearest, RADII,
              mw.PROGRESS_BACK, mw.PROGRESS_AHEAD, mw.PROGRESS_JUMP, mw.MOVE_MIN, mw.HEADING_MIN,
              stop_radius, attend, np.zeros(len(targets) + 1) if att0 is None else att0,
              np.zeros((max(n, 1), 3)) if att_uniforms is None else att_uniforms, xy, hh)
@@ -557,7 +581,7 @@ def test_walk_matches_reference_on_a_real_scene(trials, seed):
         for fn in (kw.walker_walk, ref.walker_walk):
             xy, hh = np.full((n + 1, 2), np.nan), np.full(n + 1, np.nan)
             res = fn(th, mw.GRID, *state, trial.targets[o], trial.obstacles[o], st_.wx, st_.wz,
-                     st_.cum, n, sampled, u, z, FOV, mw.VIEW_RANGE, nearest, RADII,
+                     st_.cum, n, sampled, u, z, FOVS, mw.VIEW_RANGE, nearest, RADII,
                      mw.PROGRESS_BACK, mw.PROGRESS_AHEAD, mw.PROGRESS_JUMP, mw.MOVE_MIN,
                      mw.HEADING_MIN, mw.STOP_RADIUS, False, np.zeros(len(trial.targets[o]) + 1),
                      np.zeros((n, 3)), xy, hh)

@@ -179,15 +179,37 @@ def path_angle(x, z, h, wx, wz, cum, s, lookahead):
 
 
 @njit(cache=True)
+def obstacle_gap(c, cq, step):
+    """Closest approach to an obstacle's centre of a straight move of length ``step``, and its
+    derivative in ``step``.
+
+    The obstacle is at centre distance ``c``; ``cq`` is the cosine of the angle between the
+    move and the obstacle's direction. The move's closest point is its start when the
+    obstacle is behind (``c cq <= 0``), the foot of the perpendicular when that lies on the
+    move (``c cq < step``: the distance ``c |sin|``), else its end (law of cosines).
+    """
+    t = c * cq
+    if t <= 0.0:
+        return c, 0.0
+    if t < step:
+        return math.sqrt(max(c * c - t * t, 0.0)), 0.0
+    root = math.sqrt(max(c * c + step * step - 2.0 * c * step * cq, 0.0))
+    return root, ((step - t) / root if root > 0.0 else 0.0)
+
+
+@njit(cache=True)
 def heading_utilities(theta, grid, step, r, phi_path, obj_c, obj_phi, obj_kind, n_obj,
                       radii, out_u):
     """Utility of each candidate turn ``grid[a]`` (radians, relative to the heading).
 
     ``U(a) = w_path cos(a - phi_path) + kappa cos(a - rho r)
-    + sum_k u_k w_k gamma_k ** d_k(a)`` with ``d_k(a)`` the edge distance to
-    object ``k`` after a step of length ``step`` (the planning step, ``plan_step``) in
-    direction ``a`` (law of
-    cosines, floored at 0), ``u = +1`` for targets and ``-1`` for obstacles.
+    + sum_k u_k w_k gamma_k ** d_k(a)``, ``u = +1`` for targets and ``-1`` for
+    obstacles, over a planned move of length ``step`` (the planning step,
+    ``plan_step``) in direction ``a``. For a target ``d_k(a)`` is the edge
+    distance from the move's end (law of cosines, floored at 0: reaching the disc
+    is worth the most); for an obstacle it is the move's closest approach to the
+    centre (:func:`obstacle_gap`) minus the radius, not floored: the further a move
+    cuts into the disc, the more it costs.
     """
     w_path = theta[0]
     kappa = theta[6]
@@ -203,12 +225,13 @@ def heading_utilities(theta, grid, step, r, phi_path, obj_c, obj_phi, obj_kind, 
         for k in range(n_obj):
             c = obj_c[k]
             cq = cg * math.cos(obj_phi[k]) + sg * math.sin(obj_phi[k])
-            d2 = c * c + step * step - 2.0 * c * step * cq
-            d = max(math.sqrt(max(d2, 0.0)) - radii[obj_kind[k]], 0.0)
             if obj_kind[k] == TARGET:
+                d2 = c * c + step * step - 2.0 * c * step * cq
+                d = max(math.sqrt(max(d2, 0.0)) - radii[TARGET], 0.0)
                 u += theta[2] * math.exp(d * lg_t)
             else:
-                u -= theta[4] * math.exp(d * lg_o)
+                gap, _ = obstacle_gap(c, cq, step)
+                u -= theta[4] * math.exp((gap - radii[OBSTACLE]) * lg_o)
         out_u[a] = u
 
 
@@ -248,14 +271,18 @@ def _utilities_and_grad(theta, grid, step, r, phi_path, dphi, obj_c, obj_phi, ob
         for q in range(n_obj):
             c = obj_c[q]
             cq = cg * co[q] + sg * so[q]
-            d2 = c * c + step * step - 2.0 * c * step * cq
-            root = math.sqrt(max(d2, 0.0))
-            d = root - radii[obj_kind[q]]
-            dd = 0.0
-            if d > 0.0 and root > 0.0:
-                dd = (step - c * cq) / root
+            if obj_kind[q] == TARGET:
+                d2 = c * c + step * step - 2.0 * c * step * cq
+                root = math.sqrt(max(d2, 0.0))
+                d = root - radii[TARGET]
+                dd = 0.0
+                if d > 0.0 and root > 0.0:
+                    dd = (step - c * cq) / root
+                else:
+                    d = 0.0
             else:
-                d = 0.0
+                gap, dd = obstacle_gap(c, cq, step)
+                d = gap - radii[OBSTACLE]
             if obj_kind[q] == TARGET:
                 e = math.exp(d * lg_t)
                 e_t += e
@@ -537,8 +564,9 @@ def walker_walk(theta, grid, x0, z0, h0, h_prev0, v0, v20, s0, targets, obstacle
     ``grid`` of :func:`heading_utilities` at the step length's
     :func:`inverse_temperature` (with the lapse when sampled: the
     turn is drawn by inverse CDF from ``uniforms[t]``), or the circular mean of
-    the turn distribution. Targets and obstacles whose disc a step touches are
-    gone from then on. With ``stop_radius > 0`` the walk stops once within it
+    the turn distribution. ``fov[kind]`` is each kind's field of view (radians either
+    side of the heading), as ``radii[kind]`` its radius. Targets and obstacles whose disc
+    a step touches are gone from then on. With ``stop_radius > 0`` the walk stops once within it
     of the path's last point or once its progress is within it of the path's end; later rows
     of ``out_xy`` repeat the last position.
 
@@ -600,10 +628,10 @@ def walker_walk(theta, grid, x0, z0, h0, h_prev0, v0, v20, s0, targets, obstacle
         ell = max(ell, 0.0)
         r = wrap(h - h_prev)
         beta, _ = inverse_temperature(theta, ell)
-        nc = objects_in_view(x, z, h, targets, t_alive, fov, view_range, TARGET,
+        nc = objects_in_view(x, z, h, targets, t_alive, fov[TARGET], view_range, TARGET,
                              nearest and not attend, obj_c, obj_phi, obj_kind, obj_idx, 0)
-        n = objects_in_view(x, z, h, obstacles, o_alive, fov, view_range, OBSTACLE, nearest,
-                            obj_c, obj_phi, obj_kind, obj_idx, nc)
+        n = objects_in_view(x, z, h, obstacles, o_alive, fov[OBSTACLE], view_range, OBSTACLE,
+                            nearest, obj_c, obj_phi, obj_kind, obj_idx, nc)
         if attend:
             heading_utilities(theta, grid, theta[15], r, phi, obj_c[nc:n], obj_phi[nc:n],
                               obj_kind[nc:n], n - nc, radii, Ub)

@@ -25,9 +25,12 @@ to the heading) is drawn from ``(1 - l) softmax(b U) + l / 72``, the lapse
          - w_obstacle gamma_obstacle ** d_obstacle(a)     nearest obstacle in view
          + kappa cos(a - rho r_t)                          turn-rate persistence
 
-``d(a)`` is the edge distance to the module's object after a planning step of
-``plan_step`` metres in direction ``a``; objects act within the chapter's
-+-50 degree field of view and ``VIEW_RANGE`` metres. The path module values
+over a planned move of ``plan_step`` metres in direction ``a``: for a target,
+``d(a)`` is the edge distance from the move's end (0 once the move reaches the
+disc); for an obstacle, the move's closest approach to its centre minus its
+radius, negative where the move cuts into the disc (the deeper, the costlier).
+Targets act within the chapter's +-50 degree field of view, obstacles within
+``OBSTACLE_FOV_DEG``, both within ``VIEW_RANGE`` metres. The path module values
 progress toward the point ``lookahead`` metres further along the walkway than
 the walker's forward-only progress (a look-ahead over the coming waypoints):
 for a step much shorter than the look-ahead, the chapter's ``w gamma ** d(a)``
@@ -56,7 +59,7 @@ The likelihood of a trial is the product over its steps of the speed density
 and the heading probability; the simulator (:meth:`WalkerModel.predict_route`,
 :meth:`WalkerModel.walk_trial`) steps the same kernels
 (:mod:`modfit.kernels.walker`). Every setting in capitals below is modfit's
-own (none is the chapter's, except the field of view).
+own (none is the chapter's, except the targets' field of view).
 """
 
 from __future__ import annotations
@@ -81,8 +84,12 @@ MOVE_MIN = 0.05
 """Steps shorter than this (m) have no scored heading (their direction is sway and noise)."""
 HEADING_MIN = 0.02
 """A displacement shorter than this (m) keeps the previous heading."""
-FOV_DEG = 50.0
-"""Targets and obstacles act within this angle either side of the heading (the chapter's)."""
+TARGET_FOV_DEG = 50.0
+"""Targets act within this angle either side of the heading (the chapter's field of view)."""
+OBSTACLE_FOV_DEG = 70.0
+"""Obstacles act within this angle either side of the heading (modfit's own, chosen by the
+summed log-likelihood of the 20 fits of the shared walkers' training trials over 50-180
+degrees: +-70 beats the chapter's +-50 by 20; ``docs/walker.md``)."""
 VIEW_RANGE = 4.0
 """... and within this centre distance (m)."""
 NEAREST_ONLY = True
@@ -103,7 +110,8 @@ TARGET_RADIUS, OBSTACLE_RADIUS = 0.2134, 0.1753
 
 SETTINGS = {
     "turn_grid_deg": [float(GRID_DEG[0]), float(GRID_DEG[-1]), 5.0],
-    "move_min_m": MOVE_MIN, "heading_min_m": HEADING_MIN, "fov_deg": FOV_DEG,
+    "move_min_m": MOVE_MIN, "heading_min_m": HEADING_MIN, "target_fov_deg": TARGET_FOV_DEG,
+    "obstacle_fov_deg": OBSTACLE_FOV_DEG,
     "view_range_m": VIEW_RANGE, "nearest_object_only": NEAREST_ONLY,
     "progress_window_m": [PROGRESS_BACK, PROGRESS_AHEAD],
     "progress_jump_m": PROGRESS_JUMP,
@@ -157,6 +165,14 @@ def _radii() -> np.ndarray:
     r[kw.TARGET] = TARGET_RADIUS
     r[kw.OBSTACLE] = OBSTACLE_RADIUS
     return r
+
+
+def fields_of_view() -> np.ndarray:
+    """Each object kind's field of view (radians either side of the heading), by kind."""
+    f = np.empty(2)
+    f[kw.TARGET] = math.radians(TARGET_FOV_DEG)
+    f[kw.OBSTACLE] = math.radians(OBSTACLE_FOV_DEG)
+    return f
 
 
 def touched(xy, objects, radius: float) -> int:
@@ -319,7 +335,7 @@ def walker_data(trials, subject: str = "", attention: bool = False) -> WalkerDat
     obj_kind: list[int] = []
     obj_id: list[int] = []
     n_ids = 0
-    fov = math.radians(FOV_DEG)
+    fov = fields_of_view()
     buf_c = np.empty(512)
     buf_phi = np.empty(512)
     buf_kind = np.empty(512, dtype=np.int64)
@@ -355,11 +371,13 @@ def walker_data(trials, subject: str = "", attention: bool = False) -> WalkerDat
                 buf_kind = np.empty(need, dtype=np.int64)
                 buf_idx = np.empty(need, dtype=np.int64)
             nc = kw.objects_in_view(xy[t, 0], xy[t, 1], st.heading[t], T_,
-                                    np.ones(T_.shape[0], np.bool_), fov, VIEW_RANGE, kw.TARGET,
+                                    np.ones(T_.shape[0], np.bool_), fov[kw.TARGET], VIEW_RANGE,
+                                    kw.TARGET,
                                     NEAREST_ONLY and not attention, buf_c, buf_phi, buf_kind,
                                     buf_idx, 0)
             n = kw.objects_in_view(xy[t, 0], xy[t, 1], st.heading[t], O_,
-                                   np.ones(O_.shape[0], np.bool_), fov, VIEW_RANGE, kw.OBSTACLE,
+                                   np.ones(O_.shape[0], np.bool_), fov[kw.OBSTACLE],
+                                   VIEW_RANGE, kw.OBSTACLE,
                                    NEAREST_ONLY, buf_c, buf_phi, buf_kind, buf_idx, nc)
             obj_c.extend(buf_c[:n])
             obj_phi.extend(buf_phi[:n])
@@ -617,7 +635,7 @@ class WalkerModel:
                 else np.ascontiguousarray(attention, dtype=float))
         res = kw.walker_walk(
             theta, GRID, *state, targets, obstacles, st.wx, st.wz, st.cum, n, bool(sampled),
-            U, Z, math.radians(FOV_DEG), VIEW_RANGE, NEAREST_ONLY, _RADII, PROGRESS_BACK,
+            U, Z, fields_of_view(), VIEW_RANGE, NEAREST_ONLY, _RADII, PROGRESS_BACK,
             PROGRESS_AHEAD, PROGRESS_JUMP, MOVE_MIN, HEADING_MIN, STOP_RADIUS if stop else 0.0,
             self.attention, att0, att_u, xy, hh)
         return xy, res

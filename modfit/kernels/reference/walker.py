@@ -136,9 +136,11 @@ def heading_utilities(theta, grid, step, r, phi_path, obj_c, obj_phi, obj_kind, 
              + sum_targets w_target gamma_target ** d(a) - sum_obstacles w_obstacle
                gamma_obstacle ** d(a)
 
-    with ``d(a)`` the distance from the end point of a move of length ``step``
-    (the planning step, ``plan_step``, in the likelihood and the walk) in
-    direction ``a``, in the heading's frame, to the object's disc, 0 inside it.
+    over a move of length ``step`` (the planning step, ``plan_step``, in the likelihood
+    and the walk) in direction ``a``, in the heading's frame. For a target ``d(a)`` is the
+    distance from the move's end point to the target's disc, 0 inside it; for an obstacle
+    it is the distance from the move's nearest point (:func:`closest_on_move`) to the
+    obstacle's centre minus its radius, negative inside the disc.
     """
     out = []
     for a in grid:
@@ -147,14 +149,23 @@ def heading_utilities(theta, grid, step, r, phi_path, obj_c, obj_phi, obj_kind, 
              + theta[KAPPA] * math.cos(a - theta[RHO] * r))
         ex, ez = step * math.cos(a), step * math.sin(a)  # where the move ends
         for c, phi, kind in zip(obj_c, obj_phi, obj_kind, strict=True):
-            d = max(math.hypot(c * math.cos(phi) - ex, c * math.sin(phi) - ez) - radii[kind],
-                    0.0)
+            ox, oz = c * math.cos(phi), c * math.sin(phi)
             if kind == TARGET:
+                d = max(math.hypot(ox - ex, oz - ez) - radii[kind], 0.0)
                 u += theta[W_TARGET] * theta[GAMMA_TARGET] ** d
             else:
+                px, pz = closest_on_move(ex, ez, ox, oz)
+                d = math.hypot(ox - px, oz - pz) - radii[kind]
                 u -= theta[W_OBSTACLE] * theta[GAMMA_OBSTACLE] ** d
         out.append(u)
     return out
+
+
+def closest_on_move(ex: float, ez: float, ox: float, oz: float) -> tuple[float, float]:
+    """The point of the straight move from the origin to ``(ex, ez)`` nearest to ``(ox, oz)``."""
+    L2 = ex * ex + ez * ez
+    u = 0.0 if L2 == 0.0 else min(max((ox * ex + oz * ez) / L2, 0.0), 1.0)
+    return u * ex, u * ez
 
 
 def speed_mean(theta, v, v2, d_end, phi_path):
@@ -329,10 +340,10 @@ def walker_walk(theta, grid, x0, z0, h0, h_prev0, v0, v20, s0, targets, obstacle
         phi_path, _ = path_angle(x, z, h, wx, wz, wcum, s, theta[LOOKAHEAD])
         mu = speed_mean(theta, v, v2, float(wcum[-1]) - s, phi_path)
         ell = max(mu + theta[SPEED_SD] * normals[t] if sampled else mu, 0.0)
-        c, phi, kind, rows = objects_in_view(x, z, h, targets, t_alive, fov, view_range,
-                                             TARGET, nearest and not attend)
-        c2, phi2, kind2, _ = objects_in_view(x, z, h, obstacles, o_alive, fov, view_range,
-                                             OBSTACLE, nearest)
+        c, phi, kind, rows = objects_in_view(x, z, h, targets, t_alive, fov[TARGET],
+                                             view_range, TARGET, nearest and not attend)
+        c2, phi2, kind2, _ = objects_in_view(x, z, h, obstacles, o_alive, fov[OBSTACLE],
+                                             view_range, OBSTACLE, nearest)
         lapse = lapse_at(theta, ell, move_min)
         beta = inverse_temperature(theta, ell)
         view = (theta, grid, wrap(h - h_prev), phi_path, (c, phi, kind), (c2, phi2, kind2), radii)
