@@ -15,6 +15,11 @@ module                          kernels
                                 packed step arrays its kernels read
 ``agent_myopic``                the same for gamma = 0 delta-rule learners
                                 (bandit, bimanual), specialised for speed
+``bandit_variants``             the bandit variants' one rule (gain/loss
+                                rates, forgetting, perseveration, lapse):
+                                choice probabilities and learning shared by
+                                the simulator and the likelihood, with its
+                                exact gradient
 ``choice_scores``               two-action softmax scores of a whole replay at
                                 once (softplus, its weights, an in-line exp),
                                 the second pass of ``agent_myopic``

@@ -27,7 +27,8 @@ the box ``z_lo <= z <= z_hi``:
   iterations; a line search that fails ``MAX_TRIALS`` times.
 
 The objective is ``-loglik(x(z))`` of one of the learner kernels (``code``:
-:data:`KERNEL_MYOPIC` or :data:`KERNEL_REPLAY`, which share one signature)
+:data:`KERNEL_MYOPIC`, :data:`KERNEL_REPLAY` or the bandit variants'
+:data:`KERNEL_VARIANT`, which share one signature)
 with the chain rule ``dx/dz`` applied once per evaluation, minus the log
 prior: the group's Gaussian on ``z`` in EM's E-step, natural-scale priors
 with the transform's log-Jacobian in MAP fits. The plain-Python
@@ -43,10 +44,11 @@ import numpy as np
 
 from modfit.kernels import agent_myopic
 from modfit.kernels.agent_grad import replay_loglik_grad
+from modfit.kernels.bandit_variants import variant_loglik_grad
 from modfit.kernels.jit import njit
 
-#: Which kernel the objective calls.
-KERNEL_MYOPIC, KERNEL_REPLAY = 0, 1
+#: Which kernel the objective calls (``KERNEL_VARIANT``: the bandit variants').
+KERNEL_MYOPIC, KERNEL_REPLAY, KERNEL_VARIANT = 0, 1, 2
 #: Transform kinds (:mod:`modfit.fitting.transforms`): two bounds, lower, upper, none.
 BOTH, LOWER, UPPER, NONE = 0, 1, 2, 3
 #: The prior term's kind (``prior[0, 0]``).
@@ -366,6 +368,15 @@ def _starts_replay(Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base
 
 
 @njit(cache=True, nogil=True)
+def _starts_variant(Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims, steps,
+                    rewards, prior, ftol, gtol, maxiter, Z_out, G_out, f_out, status_out,
+                    evals_out, iters_out, k_size):
+    _minimize_starts(variant_loglik_grad, Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which,
+                     layout, base, dims, steps, rewards, prior, ftol, gtol, maxiter, Z_out, G_out,
+                     f_out, status_out, evals_out, iters_out, k_size)
+
+
+@njit(cache=True, nogil=True)
 def _objective_two_choice(z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps,
                           rewards, prior, scratch, g_out, k_size):
     return _objective(agent_myopic.two_choice_loglik_grad, z, kinds, t_lo, t_hi,
@@ -394,6 +405,13 @@ def _objective_replay(z, kinds, t_lo, t_hi, theta, which, layout, base, dims, st
                       steps, rewards, prior, scratch, g_out, k_size)
 
 
+@njit(cache=True, nogil=True)
+def _objective_variant(z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
+                       prior, scratch, g_out, k_size):
+    return _objective(variant_loglik_grad, z, kinds, t_lo, t_hi, theta, which, layout, base,
+                      dims, steps, rewards, prior, scratch, g_out, k_size)
+
+
 #: The entry points of each myopic variant (agent_myopic.myopic_variant's order).
 _STARTS_MYOPIC = (_starts_two_choice, _starts_rows, _starts_table)
 _OBJECTIVES_MYOPIC = (_objective_two_choice, _objective_rows, _objective_table)
@@ -404,12 +422,14 @@ def minimize_starts(code, Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layou
                     evals_out, iters_out):
     """Minimise from each row of ``Z0``; results row by row into the ``*_out`` arrays.
 
-    ``code`` picks the kernel (:data:`KERNEL_MYOPIC`, :data:`KERNEL_REPLAY`);
+    ``code`` picks the kernel (:data:`KERNEL_MYOPIC`, :data:`KERNEL_REPLAY`,
+    :data:`KERNEL_VARIANT`);
     each row ends as ``_minimize_start`` says: its point and gradient in
     ``Z_out``/``G_out``, the objective, the status (``CONVERGED_GTOL`` ...),
     the evaluations and the iterations.
     """
-    run, k_size = _entry(code, _STARTS_MYOPIC, _starts_replay, which, dims, steps)
+    run, k_size = _entry(code, _STARTS_MYOPIC, (_starts_replay, _starts_variant), which, dims,
+                         steps)
     run(Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layout, base, dims, steps, rewards,
         prior, ftol, gtol, maxiter, Z_out, G_out, f_out, status_out, evals_out, iters_out, k_size)
 
@@ -417,14 +437,18 @@ def minimize_starts(code, Z0, kinds, t_lo, t_hi, z_lo, z_hi, theta, which, layou
 def objective(code, z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards,
               prior, scratch, g_out):
     """The objective the optimiser minimises, at one point (see ``_objective``)."""
-    run, k_size = _entry(code, _OBJECTIVES_MYOPIC, _objective_replay, which, dims, steps)
+    run, k_size = _entry(code, _OBJECTIVES_MYOPIC, (_objective_replay, _objective_variant),
+                         which, dims, steps)
     return run(z, kinds, t_lo, t_hi, theta, which, layout, base, dims, steps, rewards, prior,
                scratch, g_out, k_size)
 
 
 def _entry(code, myopic, replay, which, dims, steps):
-    """The entry point for ``code`` and the data, and its ``k_size`` (the replay kernel has one)."""
+    """The entry point for ``code`` and the data, and its ``k_size`` (``replay``: the replay
+    kernel's and the bandit variants' entry points, which have one each)."""
     if code == KERNEL_MYOPIC:
         variant = agent_myopic.myopic_variant(dims, (steps.shape[1] - 1) // 2)
         return myopic[variant], agent_myopic.k_size_for(len(which))
-    return replay, ()
+    if code == KERNEL_VARIANT:
+        return replay[1], 0
+    return replay[0], ()

@@ -9,10 +9,12 @@ from modfit.protocol import Model
 
 def _all_models() -> dict[str, Model]:
     from modfit.models.agent_models import AGENT_MODELS
+    from modfit.models.bandit_variants import BANDIT_VARIANTS
     from modfit.models.expert import EXPERT_MODELS
     from modfit.models.walker import WALKER_MODELS
 
     models: dict[str, Model] = dict(AGENT_MODELS)
+    models.update(BANDIT_VARIANTS)
     models.update(EXPERT_MODELS)
     models.update(WALKER_MODELS)
     return models
