@@ -138,15 +138,18 @@ def _list_parameters(args) -> int:
             raise UserError(f"model {name!r}: its parameters depend on the log's modules; "
                             f"give a log: modfit fit LOG --list-models --model {name}") from None
         print(f"{name}: {m.description}")
-        print(f"  {'parameter':16s} {'bounds':>22s} {'default':>9s}  {'fitted':8s} meaning")
+        print(f"  {'parameter':16s} {'bounds':>22s} {'default':>9s}  {'fitted':8s} "
+              f"{'prior':20s} meaning")
         for p in params:
             bounds = f"[{p.lower:g}, {p.upper:g}]"
             fitted = "free" if p.name in free else "held"
-            print(f"  {p.name:16s} {bounds:>22s} {p.default:>9g}  {fitted:8s} "
+            prior = "-" if p.prior is None else str(p.prior).replace(" ", "")
+            print(f"  {p.name:16s} {bounds:>22s} {p.default:>9g}  {fitted:8s} {prior:20s} "
                   f"{p.description}")
         print()
     print("free: estimated by default; held: at its default unless --free names it "
-          "(--fix NAME=VALUE holds any). tau is a temperature (higher: more random), not an "
+          "(--fix NAME=VALUE holds any); prior: the model's, used by MAP and per-subject NUTS "
+          "unless --prior replaces it. tau is a temperature (higher: more random), not an "
           "inverse temperature; docs/model.md maps the names to hBayesDM's and mfit's.")
     return 0
 

@@ -77,6 +77,13 @@ DEFAULT_DISTRIBUTIONS: dict[str, dict[str, str]] = {
     "bimanual-joint": dict(_LEARNER),
     "bimanual-credit": dict(_LEARNER),
     "bandit": dict(_LEARNER),
+    # the bandit variants (docs/bandit-variants.md): the extra option over a plausible range
+    "bandit-gainloss": {"alpha_pos": "beta(2, 3)", "alpha_neg": "beta(2, 3)"},
+    "bandit-forget": {"alpha": "beta(2, 3)", "phi": "uniform(0, 0.6)"},
+    "bandit-sticky": {"alpha": "beta(2, 3)", "kappa": "uniform(-1, 1.5)"},
+    "bandit-lapse": {"alpha": "beta(2, 3)", "eps": "uniform(0, 0.3)"},
+    "bandit-gainloss-sticky": {"alpha_pos": "beta(2, 3)", "alpha_neg": "beta(2, 3)",
+                               "kappa": "uniform(-1, 1.5)"},
     "walkway-expert": dict(_EXPERT),
     "walkway-expert-zhang": dict(_EXPERT),
     "walkway-expert-latent": dict(_EXPERT),
