@@ -55,7 +55,7 @@ def test_the_docs_commands_run_as_written(folder):
         r = subprocess.run(["bash", "-c", command], cwd=folder, env=_env(folder),
                            capture_output=True, text=True, timeout=600)
         assert r.returncode == 0, f"$ {command}\n{r.stderr[-1500:]}"
-    assert "bandit-sticky" in r.stdout and "bandit " in r.stdout  # the comparison table
+    assert "my-sticky" in r.stdout and "bandit " in r.stdout  # the comparison table
     pred = (folder / "sticky-pred.csv").read_text().splitlines()
     assert len(pred) == 1601 and pred[0].startswith("subject,")
 
@@ -63,7 +63,7 @@ def test_the_docs_commands_run_as_written(folder):
 def test_from_python_and_the_errors(folder, monkeypatch):
     monkeypatch.syspath_prepend(str(folder))
     m = get_model("mymodels:STICKY")
-    assert m.name == "bandit-sticky" and m.default_free_for(None) == ("alpha", "tau", "kappa")
+    assert m.name == "my-sticky" and m.default_free_for(None) == ("alpha", "tau", "kappa")
     import modfit
     from modfit.formats.bandit_csv import read_bandit_csv
 

@@ -4,8 +4,9 @@ One kernel family for every variant of :mod:`modfit.models.bandit_variants`:
 each variant is the same rule with some of its options at their neutral
 values. The options, in ``settings`` order (``S_*``):
 
-- ``alpha_pos``, ``alpha_neg``: the learning rate after a positive and after a
-  non-positive prediction error ``delta = r - Q_c`` (equal: the delta rule);
+- ``alpha_pos``, ``alpha_neg``: the learning rate after a non-negative and after
+  a negative prediction error ``delta = r - Q_c`` (equal: the delta rule;
+  hBayesDM's ``pst_gainloss_Q`` splits at the same place);
 - ``tau``: the softmax temperature;
 - ``phi``: forgetting, each unchosen value moves toward ``q0`` by
   ``phi * (q0 - Q_b)`` (0: none);
@@ -18,7 +19,7 @@ One step ``t`` (arm ``c`` chosen, reward ``r``):
 
 1. ``u_b = Q_b / tau + kappa [b == last]``; ``log P(c) = log((1 - eps)
    softmax(u)_c + eps / A)``;
-2. ``Q_c += a (r - Q_c)``, ``a = alpha_pos`` if ``r - Q_c > 0`` else
+2. ``Q_c += a (r - Q_c)``, ``a = alpha_pos`` if ``r - Q_c >= 0`` else
    ``alpha_neg``;
 3. ``Q_b += phi (q0 - Q_b)`` for every ``b != c``; ``last = c``.
 
@@ -34,7 +35,8 @@ every start in one call. Plain-Python reference:
 :mod:`modfit.kernels.reference.bandit_variants`.
 
 At ``r - Q_c == 0`` exactly the rule has a kink (the two rates meet); the
-kernel returns the derivative of the branch it takes (``alpha_neg``'s).
+kernel returns the derivative of the branch it takes (``alpha_pos``'s; the
+value does not move there, so only the derivative sees the kink).
 """
 
 from __future__ import annotations
@@ -101,7 +103,7 @@ def choice_probs(Q, row, nA, last, s, out):
 @njit(cache=True, nogil=True, inline="always")
 def rate_is_pos(delta):
     """Whether ``alpha_pos`` (rather than ``alpha_neg``) learns from ``delta``."""
-    return delta > 0.0
+    return delta >= 0.0
 
 
 @njit(cache=True, nogil=True)

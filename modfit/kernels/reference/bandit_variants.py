@@ -37,7 +37,7 @@ def trial_logp(Q: list, last: int, c: int, opt: Mapping):
 def trial_learn(Q: list, c: int, r: float, opt: Mapping) -> None:
     """The chosen arm's delta rule (its rate by the error's sign); the others forget."""
     delta = r - Q[c]
-    rate = opt["alpha_pos"] if dual.value(delta) > 0.0 else opt["alpha_neg"]
+    rate = opt["alpha_pos"] if dual.value(delta) >= 0.0 else opt["alpha_neg"]
     Q[c] = Q[c] + rate * delta
     for b in range(len(Q)):
         if b != c:
