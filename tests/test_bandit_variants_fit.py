@@ -71,6 +71,18 @@ def test_map_and_em_fit_a_variant(sticky_log):
     assert em.params_["kappa"]["s01"] > em.params_["kappa"]["s02"]
 
 
+@pytest.mark.parametrize("method", ["mle", "map"])
+def test_the_compiled_optimiser_reaches_scipys_optimum(sticky_log, method):
+    log, _ = sticky_log
+    for name in ("bandit-sticky", "bandit-gainloss", "bandit-lapse"):
+        fast = quiet(fit, log, name, method=method, starts=3, seed=4, progress=False)
+        slow = quiet(fit, log, name, method=method, starts=3, seed=4, progress=False,
+                     optimizer="scipy")
+        assert all("compiled" in f.message for f in fast.fits)
+        assert not any("compiled" in f.message for f in slow.fits)
+        np.testing.assert_allclose(fast.logpost_, slow.logpost_, atol=1e-4)
+
+
 def test_nuts_samples_a_variant_on_two_tiny_subjects(sticky_log):
     pytest.importorskip("nutpie")
     log, kappas = sticky_log
