@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 MODELS = ("bandit", "bandit-gainloss", "bandit-forget", "bandit-sticky", "bandit-lapse",
-          "bandit-gainloss-sticky")
+          "bandit-pearcehall", "bandit-gainloss-sticky")
 SMALL = 20
 
 

@@ -54,7 +54,7 @@ def interior_point(model, rng):
     draws = {"alpha": rng.uniform(0.1, 0.9), "alpha_pos": rng.uniform(0.1, 0.9),
              "alpha_neg": rng.uniform(0.1, 0.9), "tau": rng.uniform(0.15, 1.5),
              "phi": rng.uniform(0.05, 0.6), "kappa": rng.uniform(-1.5, 1.5),
-             "eps": rng.uniform(0.02, 0.4)}
+             "eps": rng.uniform(0.02, 0.4), "eta": rng.uniform(0.05, 0.8)}
     return {n: draws[n] for n in model.uses}
 
 
@@ -87,6 +87,11 @@ HAND = {
         # P = 0.8 softmax + 0.1; Q = (0, 0), (0.5, 0), (0.25, 0)
         [math.log(0.5), math.log(0.8 * math.exp(0.5) / (math.exp(0.5) + 1) + 0.1),
          math.log(0.8 / (math.exp(0.25) + 1) + 0.1)],
+    ),
+    "bandit-pearcehall": (
+        {"alpha": 0.5, "tau": 1.0, "eta": 0.5}, [0, 0, 1], [0, 1, 1],
+        # delta = 0 halves G0 (1 + 0.5 (0 - 1)); then Q0 = 0.5 * 0.5 * (1 - 0) = 0.25
+        [math.log(0.5), math.log(0.5), -math.log(math.exp(0.25) + 1)],
     ),
     "bandit-gainloss-sticky": (
         {"alpha_pos": 0.5, "alpha_neg": 0.25, "tau": 1.0, "kappa": 1.0}, [0, 0, 1], [1, 0, 1],
@@ -186,7 +191,7 @@ def test_gradient_of_the_lapse_at_zero_is_the_one_sided_derivative():
 
 
 # -- at the neutral values, the base bandit ------------------------------------------
-NEUTRAL_EXTRA = {"phi": 0.0, "kappa": 0.0, "eps": 0.0}
+NEUTRAL_EXTRA = {"phi": 0.0, "kappa": 0.0, "eps": 0.0, "eta": 0.0}
 
 
 @pytest.mark.parametrize("name", VARIANTS)

@@ -3,11 +3,11 @@
 Recovery at the tests' size (40 subjects x 200 trials, one block, MLE, the
 generating distributions of ``modfit.recovery.distributions``): over seeds
 1-8 the lowest (median) Spearman rho of each variant's own parameter was
-alpha_neg 0.74 (0.83), phi 0.33 (0.57), kappa 0.71 (0.88), and eps 0.52
-(0.73) with tau held at its generating 0.2 (with tau free, eps trades off
-with it and is not recovered at 200 trials; ``docs/bandit-variants.md``).
-Each threshold lies below that lowest value; at 40 subjects rho > 0.27 is a
-one-sided 5% test of no correlation.
+alpha_neg 0.74 (0.83), phi 0.33 (0.57), kappa 0.71 (0.88), eta 0.29 (0.53),
+and eps 0.52 (0.73) with tau held at its generating 0.2 (with tau free, eps
+trades off with it and is barely recovered at 200 trials;
+``docs/bandit-variants.md``). Each threshold lies below that lowest value and
+at or above 0.27, a one-sided 5% test of no correlation at 40 subjects.
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ RECOVERY = {
     "bandit-forget": ("phi", {}, 0.3),
     "bandit-sticky": ("kappa", {}, 0.6),
     "bandit-lapse": ("eps", {"tau": 0.2}, 0.4),
+    "bandit-pearcehall": ("eta", {}, 0.27),
 }
 
 
@@ -74,7 +75,7 @@ def test_map_and_em_fit_a_variant(sticky_log):
 @pytest.mark.parametrize("method", ["mle", "map"])
 def test_the_compiled_optimiser_reaches_scipys_optimum(sticky_log, method):
     log, _ = sticky_log
-    for name in ("bandit-sticky", "bandit-gainloss", "bandit-lapse"):
+    for name in ("bandit-sticky", "bandit-gainloss", "bandit-lapse", "bandit-pearcehall"):
         fast = quiet(fit, log, name, method=method, starts=3, seed=4, progress=False)
         slow = quiet(fit, log, name, method=method, starts=3, seed=4, progress=False,
                      optimizer="scipy")

@@ -16,7 +16,8 @@ module                          kernels
 ``agent_myopic``                the same for gamma = 0 delta-rule learners
                                 (bandit, bimanual), specialised for speed
 ``bandit_variants``             the bandit variants' one rule (gain/loss
-                                rates, forgetting, perseveration, lapse):
+                                rates, forgetting, perseveration, lapse,
+                                Pearce-Hall associability):
                                 choice probabilities and learning shared by
                                 the simulator and the likelihood, with its
                                 exact gradient

@@ -13,14 +13,17 @@ values. The options, in ``settings`` order (``S_*``):
 - ``kappa``: perseveration, a bonus ``kappa`` in logit units for repeating the
   block's previous choice (0: none);
 - ``eps``: lapse, ``P = (1 - eps) softmax + eps / A`` (0: none);
-- ``q0``: the initial value of every arm at each block's start.
+- ``q0``: the initial value of every arm at each block's start;
+- ``eta``: Pearce-Hall, each arm's associability ``G_b`` (1 at a block's
+  start) multiplies its learning rate and tracks the chosen arm's absolute
+  prediction error at rate ``eta`` (0: ``G = 1``, a constant rate).
 
 One step ``t`` (arm ``c`` chosen, reward ``r``):
 
 1. ``u_b = Q_b / tau + kappa [b == last]``; ``log P(c) = log((1 - eps)
    softmax(u)_c + eps / A)``;
-2. ``Q_c += a (r - Q_c)``, ``a = alpha_pos`` if ``r - Q_c >= 0`` else
-   ``alpha_neg``;
+2. ``delta = r - Q_c``; ``Q_c += a G_c delta``, ``a = alpha_pos`` if
+   ``delta >= 0`` else ``alpha_neg``; ``G_c += eta (|delta| - G_c)``;
 3. ``Q_b += phi (q0 - Q_b)`` for every ``b != c``; ``last = c``.
 
 The simulator (:meth:`modfit.models.bandit_variants.BanditVariant.simulate`)
@@ -34,9 +37,16 @@ optimiser (:mod:`modfit.kernels.learner_fit`, code ``KERNEL_VARIANT``) runs
 every start in one call. Plain-Python reference:
 :mod:`modfit.kernels.reference.bandit_variants`.
 
-At ``r - Q_c == 0`` exactly the rule has a kink (the two rates meet); the
-kernel returns the derivative of the branch it takes (``alpha_pos``'s; the
-value does not move there, so only the derivative sees the kink).
+The compiled optimiser inlines :func:`variant_loglik_grad` (and so this
+file's inlined helpers); numba's cache checks only the source file of the
+function it caches, so after editing this file delete the
+``learner_fit._*_variant*`` files under ``__pycache__`` (or touch
+``learner_fit.py``). ``tests/test_bandit_variants_fit.py`` compares the
+compiled optimiser's optima with scipy's, which a stale cache fails.
+
+At ``r - Q_c == 0`` exactly the rule has a kink (the two rates meet, and
+``|delta|`` bends); the kernel returns the derivative of the branch it takes
+(``alpha_pos``'s, and ``d|delta| = 0``; the values do not move there).
 """
 
 from __future__ import annotations
@@ -49,10 +59,10 @@ from modfit.kernels.agent_grad import D_A, D_NACT, D_RESET, D_ROWS, FIRST
 from modfit.kernels.jit import njit
 
 #: Positions of the options in ``settings`` (and in ``layout`` / ``base``).
-S_ALPHA_POS, S_ALPHA_NEG, S_TAU, S_PHI, S_KAPPA, S_EPS, S_Q0 = range(7)
-N_SETTINGS = 7
+S_ALPHA_POS, S_ALPHA_NEG, S_TAU, S_PHI, S_KAPPA, S_EPS, S_Q0, S_ETA = range(8)
+N_SETTINGS = 8
 #: Option names in ``settings`` order.
-SETTING_NAMES = ("alpha_pos", "alpha_neg", "tau", "phi", "kappa", "eps", "q0")
+SETTING_NAMES = ("alpha_pos", "alpha_neg", "tau", "phi", "kappa", "eps", "q0", "eta")
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -107,12 +117,14 @@ def rate_is_pos(delta):
 
 
 @njit(cache=True, nogil=True)
-def learn(Q, row, nA, c, r, s):
-    """Steps 2-3: the chosen arm learns from ``r``, the others forget toward ``q0``."""
+def learn(Q, G, row, nA, c, r, s):
+    """Steps 2-3: the chosen arm learns from ``r`` (``Q``, its associability ``G``),
+    the others forget toward ``q0``."""
     e = row + c
     delta = r - Q[e]
     a = s[S_ALPHA_POS] if rate_is_pos(delta) else s[S_ALPHA_NEG]
-    Q[e] += a * delta
+    Q[e] += a * G[e] * delta
+    G[e] += s[S_ETA] * (abs(delta) - G[e])
     phi, q0 = s[S_PHI], s[S_Q0]
     for b in range(nA):
         if b != c:
@@ -148,13 +160,14 @@ def variant_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_o
     s = settings_from(theta, layout, base)
     units = _units(which, layout, theta.shape[0])
     tau, eps = s[S_TAU], s[S_EPS]
-    phi, q0 = s[S_PHI], s[S_Q0]
+    phi, q0, eta = s[S_PHI], s[S_Q0], s[S_ETA]
     K = which.shape[0]
     nA = dims[D_NACT]
     n = dims[D_ROWS] * dims[D_A]
     reset_each = dims[D_RESET] == 1
     T = steps.shape[0]
     Q, dQ = np.empty(n), np.empty((n, K))
+    G, dG = np.empty(n), np.empty((n, K))
     u, p, du = np.empty(nA), np.empty(nA), np.empty((nA, K))
     keep_logp = logp_out.shape[0] == T
     lapse = eps > 0.0
@@ -167,8 +180,10 @@ def variant_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_o
         if t == 0 or (reset_each and (steps[t, 0] & FIRST) != 0):
             for e in range(n):
                 Q[e] = q0
+                G[e] = 1.0
                 for k in range(K):
                     dQ[e, k] = units[S_Q0, k]
+                    dG[e, k] = 0.0
             last = -1
         row, c = steps[t, 1], steps[t, 2]
         if row < 0:
@@ -205,8 +220,13 @@ def variant_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_o
         pos = rate_is_pos(delta)
         a = s[S_ALPHA_POS] if pos else s[S_ALPHA_NEG]
         unit_a = S_ALPHA_POS if pos else S_ALPHA_NEG
+        rate, sign = a * G[e], (1.0 if delta > 0.0 else (-1.0 if delta < 0.0 else 0.0))
         for k in range(K):
-            dQ[e, k] = (1.0 - a) * dQ[e, k] + units[unit_a, k] * delta
+            d_rate = units[unit_a, k] * G[e] + a * dG[e, k]
+            d_delta = -dQ[e, k]
+            dG[e, k] = ((1.0 - eta) * dG[e, k] + units[S_ETA, k] * (abs(delta) - G[e])
+                        + eta * sign * d_delta)
+            dQ[e, k] = (1.0 - rate) * dQ[e, k] + d_rate * delta
         # 3. the others forget toward q0
         for b in range(nA):
             if b != c:
@@ -214,7 +234,7 @@ def variant_loglik_grad(theta, which, layout, base, dims, steps, rewards, logp_o
                 for k in range(K):
                     dQ[f, k] = ((1.0 - phi) * dQ[f, k] + units[S_PHI, k] * (q0 - Q[f])
                                 + phi * units[S_Q0, k])
-        learn(Q, row, nA, c, rewards[t, 1], s)
+        learn(Q, G, row, nA, c, rewards[t, 1], s)
         last = c
     return total
 
@@ -242,7 +262,7 @@ def variant_choice_probs(thetas, layout, base, dims, steps, rewards, out):
     nA = dims[D_NACT]
     n = dims[D_ROWS] * dims[D_A]
     reset_each = dims[D_RESET] == 1
-    Q = np.empty(n)
+    Q, G = np.empty(n), np.empty(n)
     probs = np.empty(nA)
     out[:] = np.nan
     for r in range(thetas.shape[0]):
@@ -251,6 +271,7 @@ def variant_choice_probs(thetas, layout, base, dims, steps, rewards, out):
         for t in range(steps.shape[0]):
             if t == 0 or (reset_each and (steps[t, 0] & FIRST) != 0):
                 Q[:] = s[S_Q0]
+                G[:] = 1.0
                 last = -1
             row, c = steps[t, 1], steps[t, 2]
             if row < 0:
@@ -258,5 +279,5 @@ def variant_choice_probs(thetas, layout, base, dims, steps, rewards, out):
             choice_probs(Q, row, nA, last, s, probs)
             for b in range(nA):
                 out[r, t, 0, b] = probs[b]
-            learn(Q, row, nA, c, rewards[t, 1], s)
+            learn(Q, G, row, nA, c, rewards[t, 1], s)
             last = c

@@ -43,10 +43,13 @@ PARAMETERS = {
                        "alternation)"),
     "eps": Parameter("eps", 0.0, 1.0, 0.05, "beta(1.1, 5)",
                      "lapse: probability of choosing uniformly at random"),
+    "eta": Parameter("eta", 0.0, 1.0, 0.1, "beta(1.1, 1.1)",
+                     "Pearce-Hall: rate at which the chosen arm's associability (1 at a block's "
+                     "start; it multiplies alpha) tracks |r - Q|"),
 }
 
 #: The options' neutral values: with these a variant is the base ``bandit`` model.
-NEUTRAL = {"phi": 0.0, "kappa": 0.0, "eps": 0.0, "q0": 0.0}
+NEUTRAL = {"phi": 0.0, "kappa": 0.0, "eps": 0.0, "q0": 0.0, "eta": 0.0}
 
 
 @dataclass(frozen=True)
@@ -224,12 +227,13 @@ class BanditVariant:
         episode, actions = np.empty(cap, dtype=np.int64), np.empty(cap, dtype=np.int64)
         reward, own, logp = np.empty(cap), np.empty(cap), np.empty(cap)
         raw: dict[str, list] = {}
-        Q, probs = np.empty(nA), np.empty(nA)
+        Q, G, probs = np.empty(nA), np.empty(nA), np.empty(nA)
         t_all = 0
         for e in range(n_episodes):
             first = int(task_seq.generate_state(1, dtype=np.uint32)[0]) if e == 0 else None
             task.reset(seed=first)
             Q[:] = s[kv.S_Q0]
+            G[:] = 1.0
             last = -1
             for _ in range(task.episode_len):
                 kv.choice_probs(Q, 0, nA, last, s, probs)
@@ -241,7 +245,7 @@ class BanditVariant:
                 logp[t_all] = float(np.log(probs[c]))
                 for key, value in info["raw"].items():
                     raw.setdefault(key, []).append(value)
-                kv.learn(Q, 0, nA, c, r, s)
+                kv.learn(Q, G, 0, nA, c, r, s)
                 last = c
                 t_all += 1
                 if terminated or truncated:
@@ -280,6 +284,9 @@ BANDIT_VARIANTS = {
         BanditVariant("bandit-lapse",
                       "bandit delta rule, epsilon-softmax (a lapse rate of uniform choices)",
                       ("alpha", "tau", "eps")),
+        BanditVariant("bandit-pearcehall",
+                      "bandit delta rule with a Pearce-Hall associability: the chosen arm's "
+                      "rate follows its recent |prediction error|", ("alpha", "tau", "eta")),
         BanditVariant("bandit-gainloss-sticky",
                       "bandit delta rule with gain/loss learning rates and perseveration",
                       ("alpha_pos", "alpha_neg", "tau", "kappa")),

@@ -82,6 +82,7 @@ DEFAULT_DISTRIBUTIONS: dict[str, dict[str, str]] = {
     "bandit-forget": {"alpha": "beta(2, 3)", "phi": "uniform(0, 0.6)"},
     "bandit-sticky": {"alpha": "beta(2, 3)", "kappa": "uniform(-1, 1.5)"},
     "bandit-lapse": {"alpha": "beta(2, 3)", "eps": "uniform(0, 0.3)"},
+    "bandit-pearcehall": {"alpha": "beta(2, 3)", "eta": "uniform(0, 0.8)"},
     "bandit-gainloss-sticky": {"alpha_pos": "beta(2, 3)", "alpha_neg": "beta(2, 3)",
                                "kappa": "uniform(-1, 1.5)"},
     "walkway-expert": dict(_EXPERT),

@@ -14,7 +14,7 @@ from collections.abc import Mapping, Sequence
 from modfit.kernels.reference import dual
 
 #: The options and their neutral values (the base delta rule, ``q0 = 0``).
-NEUTRAL = {"phi": 0.0, "kappa": 0.0, "eps": 0.0, "q0": 0.0}
+NEUTRAL = {"phi": 0.0, "kappa": 0.0, "eps": 0.0, "q0": 0.0, "eta": 0.0}
 
 
 def _logaddexp(a, b):
@@ -34,11 +34,15 @@ def trial_logp(Q: list, last: int, c: int, opt: Mapping):
     return _logaddexp(dual.log(1.0 - eps) + log_soft, dual.log(eps / len(Q)))
 
 
-def trial_learn(Q: list, c: int, r: float, opt: Mapping) -> None:
-    """The chosen arm's delta rule (its rate by the error's sign); the others forget."""
+def trial_learn(Q: list, G: list, c: int, r: float, opt: Mapping) -> None:
+    """The chosen arm's delta rule (its rate by the error's sign, times its associability
+    ``G``, which then moves toward ``|delta|``); the others forget."""
     delta = r - Q[c]
     rate = opt["alpha_pos"] if dual.value(delta) >= 0.0 else opt["alpha_neg"]
-    Q[c] = Q[c] + rate * delta
+    Q[c] = Q[c] + rate * G[c] * delta
+    v = dual.value(delta)
+    size = delta if v > 0.0 else (-delta if v < 0.0 else 0.0 * delta)  # |delta|, flat at 0
+    G[c] = G[c] + opt["eta"] * (size - G[c])
     for b in range(len(Q)):
         if b != c:
             Q[b] = Q[b] + opt["phi"] * (opt["q0"] - Q[b])
@@ -49,15 +53,15 @@ def reference_logps(options: Mapping, n_arms: int, block_start: Sequence[bool],
     """Each trial's ``log P(choice)``; values (and ``last``) reset where a block starts.
 
     ``options``: ``alpha_pos``, ``alpha_neg``, ``tau`` and any of ``phi``,
-    ``kappa``, ``eps``, ``q0`` (missing ones at :data:`NEUTRAL`).
+    ``kappa``, ``eps``, ``q0``, ``eta`` (missing ones at :data:`NEUTRAL`).
     """
     opt = {**NEUTRAL, **options}
-    out, Q, last = [], [], -1
+    out, Q, G, last = [], [], [], -1
     for t, (new, c, r) in enumerate(zip(block_start, choices, rewards, strict=True)):
         if new or t == 0:
-            Q, last = [opt["q0"]] * n_arms, -1
+            Q, G, last = [opt["q0"]] * n_arms, [1.0] * n_arms, -1
         out.append(trial_logp(Q, last, int(c), opt))
-        trial_learn(Q, int(c), float(r), opt)
+        trial_learn(Q, G, int(c), float(r), opt)
         last = int(c)
     return out
 
