@@ -236,8 +236,9 @@ def test_the_simulator_records_the_likelihoods_probabilities(name):
 
 def test_a_variant_refuses_a_log_with_two_choosers():
     from modfit.errors import ModelSpecError
+    from modfit.formats import read_log
 
-    log = simulate_log("bimanual", n_subjects=1, n_episodes=1, seed=0)
+    log = read_log("datasets/bimanual_credit_sim.csv")  # two hands: two choosers
     with pytest.raises(ModelSpecError, match="one chooser"):
         BANDIT_VARIANTS["bandit-sticky"].check_log(log)
     with pytest.raises(ModelSpecError, match="no parameter 'beta'"):
