@@ -27,9 +27,11 @@ One step ``t`` (arm ``c`` chosen, reward ``r``):
 3. ``Q_b += phi (q0 - Q_b)`` for every ``b != c``; ``last = c``.
 
 The simulator (:meth:`modfit.models.bandit_variants.BanditVariant.simulate`)
-draws from :func:`choice_probs` and learns with :func:`learn`; the
-likelihood runs the same two functions (:func:`variant_loglik_grad`), with
-forward-mode sensitivities of ``Q`` beside them for the gradient. The data
+draws from :func:`choice_probs` (:func:`logits`, then :func:`lapse_logp`) and
+learns with :func:`learn`; the likelihood (:func:`variant_loglik_grad`)
+scores with the same :func:`logits` and :func:`lapse_logp` and learns with
+the same :func:`learn`, with forward-mode sensitivities of ``Q`` and ``G``
+beside them for the gradient. The data
 are the packed arrays of :mod:`modfit.kernels.agent_grad` (``steps``:
 flags, row, action; ``rewards``: G, then the module's own reward, which the
 rule learns from), and the signature is the learner kernels', so the compiled
@@ -46,7 +48,7 @@ compiled optimiser's optima with scipy's, which a stale cache fails.
 
 At ``r - Q_c == 0`` exactly the rule has a kink (the two rates meet, and
 ``|delta|`` bends); the kernel returns the derivative of the branch it takes
-(``alpha_pos``'s, and ``d|delta| = 0``; the values do not move there).
+(``alpha_pos``'s, and ``d|delta| = 0``; ``Q_c`` does not move there).
 """
 
 from __future__ import annotations
