@@ -1,7 +1,8 @@
 """Parameter recovery of every bandit variant (``docs/bandit-variants.md``).
 
 ``python -m analyses.bandit_variants_recovery --out DIR [--subjects N] [--trials T]
-[--replicates R] [--method {mle,map}] [--seed S] [--workers W]`` runs, for each variant of
+[--replicates R] [--method {mle,map}] [--model-recovery M] [--seed S] [--workers W]``
+runs, for each variant of
 :data:`modfit.models.bandit_variants.BANDIT_VARIANTS` (and the base ``bandit``),
 
 - one parameter-recovery study of ``N`` subjects x ``T`` trials (one block,
@@ -12,7 +13,9 @@
   S+R``), whose spread of correlations says what a study of the tests' size
   (``tests/test_bandit_variants_fit.py``) can show, in ``DIR/<model>-small/``;
 
-and writes ``DIR/bandit_variants_recovery.json`` (settings, every
+and, with ``--model-recovery M``, one model-recovery study of ``M`` subjects
+per model over all of them (``DIR/model-recovery/``, the API's folder with
+its confusion figures); and writes ``DIR/bandit_variants_recovery.json`` (settings, every
 parameter's statistics, the replicates' correlations, timings),
 ``DIR/bandit_variants_recovery.md`` (the table the docs paste) and
 ``DIR/bandit_variants_recovery.png`` (true against recovered, one row per
@@ -48,7 +51,7 @@ def _study(model, n, trials, seed, out, executor, method):
 
 
 def run(out: Path, subjects: int, trials: int, replicates: int, seed: int,
-        workers: int, method: str = "mle") -> dict:
+        workers: int, method: str = "mle", model_subjects: int = 0) -> dict:
     """Every study; the JSON record (also written to ``out``)."""
     from modfit.recovery.executors import make_executor
 
@@ -83,10 +86,35 @@ def run(out: Path, subjects: int, trials: int, replicates: int, seed: int,
         tables[model] = res.recovery_
         print(f"{model}: " + ", ".join(f"{p} r={rows.loc[p, 'pearson_r']:.3f}"
                                         for p in rows.index), flush=True)
+    if model_subjects:
+        record["model_recovery"] = _model_recovery(out, model_subjects, trials, seed, method,
+                                                   executor)
     (out / "bandit_variants_recovery.json").write_text(json.dumps(record, indent=1) + "\n")
     (out / "bandit_variants_recovery.md").write_text(markdown(record))
     figure(tables, record, out / "bandit_variants_recovery.png")
     return record
+
+
+def _model_recovery(out: Path, n: int, trials: int, seed: int, method: str, executor) -> dict:
+    """Every model simulated ``n`` times and fitted by every model; the confusion matrices."""
+    from modfit.fitting.optimize import ConvergenceWarning
+    from modfit.recovery import model_recovery
+
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        res = model_recovery("bandit", MODELS, n_subjects=n, n_trials=trials, n_episodes=1,
+                             seed=seed, method=method, out=out / "model-recovery",
+                             progress=False, executor=executor)
+    print(res.summary(), flush=True)
+    return {"subjects_per_model": n,
+            **{f"confusion_{ev}": {sim: {fit: _num(v) for fit, v in row.items()}
+                                   for sim, row in getattr(res, f"confusion_{ev}_")
+                                   .to_dict("index").items()}
+               for ev in ("bic", "lme")},
+            "no_winner_bic": int(res.winners_["winner_bic"].isna().sum()),
+            "no_winner_lme": int(res.winners_["winner_lme"].isna().sum()),
+            "seconds": round(time.perf_counter() - t0, 1)}
 
 
 def _num(v) -> float | None:
@@ -117,6 +145,17 @@ def markdown(record: dict) -> str:
                 f"{_fmt(st['pearson_r'])} | {_fmt(st['spearman_rho'])} | {_fmt(st['bias'])} | "
                 f"{_fmt(st['rmse'])} | {_fmt(st['share_at_bound'])} | {spread[0]} | "
                 f"{spread[1]} |")
+    mr = record.get("model_recovery")
+    if mr:
+        names = list(mr["confusion_bic"])
+        lines += ["", f"Model recovery: p(fitted model wins by BIC | simulated model), "
+                  f"{mr['subjects_per_model']} subjects x {s['trials']} trials per model, "
+                  f"{s['method'].upper()}; {mr['no_winner_bic']} datasets without a winner.", "",
+                  "| simulated \\ fitted | " + " | ".join(f"`{n}`" for n in names) + " |",
+                  "|---|" + "---|" * len(names)]
+        for sim in names:
+            row = mr["confusion_bic"][sim]
+            lines.append(f"| `{sim}` | " + " | ".join(_fmt(row[f]) for f in names) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -175,10 +214,13 @@ def main(argv=None) -> int:
     ap.add_argument("--trials", type=int, default=200)
     ap.add_argument("--replicates", type=int, default=10)
     ap.add_argument("--method", choices=("mle", "map"), default="mle")
+    ap.add_argument("--model-recovery", type=int, default=0, metavar="M",
+                    help="subjects per model of a model-recovery study (0: none)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     a = ap.parse_args(argv)
-    run(a.out, a.subjects, a.trials, a.replicates, a.seed, a.workers, a.method)
+    run(a.out, a.subjects, a.trials, a.replicates, a.seed, a.workers, a.method,
+        a.model_recovery)
     print(f"wrote {a.out}/bandit_variants_recovery.json, .md and .png")
     return 0
 
