@@ -1,7 +1,9 @@
 """Cost of reading CSV logs with every row checked and the file's own line numbers, in one run.
 
-A plain table (no quotes, blank lines, spaces or ragged rows: every log modfit
-writes) is read in bulk by pandas' C parser (:mod:`modfit.formats.csv_bulk`);
+A large plain table (no quotes, blank lines, spaces or ragged rows: every log
+modfit writes) is read by pandas' C parser into typed columns
+(:mod:`modfit.formats.csv_typed`), a smaller one split at once
+(:mod:`modfit.formats.csv_bulk`);
 any other table, and any refusal, goes through the checked parser, the standard
 ``csv`` module row by row (:mod:`modfit.formats.csv_table`), so that ragged
 rows, short rows and duplicated names are refused at the file line an editor
@@ -49,12 +51,12 @@ def main() -> None:
             repeats,
         )
         whole = best_of(lambda: read_csv_log(path), repeats)
-        bulk = csv_log.bulk_columns
-        csv_log.bulk_columns = lambda *a, **k: None
+        bulk = csv_log.plain_table
+        csv_log.plain_table = lambda *a, **k: None
         try:
             checked = best_of(lambda: read_csv_log(path), repeats)
         finally:
-            csv_log.bulk_columns = bulk
+            csv_log.plain_table = bulk
     per = 1e5 / n
     print(f"{n} steps, {len(log.steps.columns)} columns (best of {repeats})")
     print(f"  csv-module table parser (checked rows) : {ours * per:8.3f} s per 1e5 steps")

@@ -1,9 +1,10 @@
-"""The bulk CSV reader (modfit/formats/csv_bulk.py) gives what the checked parser gives.
+"""The fast CSV readers give what the checked parser gives.
 
-A canonical CSV log is read twice: through ``read_csv_log`` (the bulk reader where the table
-is plain) and with the bulk reader switched off (the checked parser, cell by cell). On every
-table, valid or not, the two must agree: the same steps and types, or the same
-refusal, word for word.
+A canonical CSV log is read three ways: by pandas' typed columns (modfit/formats/csv_typed.py,
+which ``read_csv_log`` uses on large tables), by splitting a plain table at once
+(modfit/formats/csv_bulk.py), and with both switched off (the checked parser, row by row).
+On every table, valid or not, they must agree: the same steps and types, or the same
+refusal, word for word. And on plain tables the split gives the checked parser's cells.
 """
 
 from __future__ import annotations
@@ -22,8 +23,10 @@ import modfit
 import modfit.formats.csv_log as csv_log
 from modfit.errors import LogFormatError
 from modfit.formats import BehaviourLog
-from modfit.formats.csv_bulk import bulk_columns
+from modfit.formats.csv_bulk import plain_table
 from modfit.formats.csv_log import log_to_csv_text, read_csv_log
+from modfit.formats.csv_table import parse_table
+from modfit.formats.csv_typed import typed_columns
 from modfit.formats.validate import canonical_columns
 
 ODD_CELLS = ["", "1", "0", "-0", "+1", "01", "1.0", "1.5", "1e0", "1E2", "-1", "nan", "NaN",
@@ -42,30 +45,34 @@ def seed_log() -> BehaviourLog:
     return BehaviourLog(steps, log.meta)
 
 
-def _read(text: str, bulk: bool, tmp: Path):
-    path = tmp / "log.csv"
+def _read(text: str, how: str, tmp: Path):
+    """Read ``text`` as a CSV log ``how``: "typed", "plain" or "checked"."""
+    path = tmp / f"{how}.csv"
     path.write_text(text, encoding="utf-8", newline="")
-    real = csv_log.bulk_columns
-    if not bulk:
-        csv_log.bulk_columns = lambda *a, **k: None
+    real = csv_log.plain_table, csv_log.TYPED_MIN_CHARS
+    csv_log.TYPED_MIN_CHARS = 0 if how == "typed" else 10**18
+    if how == "checked":
+        csv_log.plain_table = lambda *a, **k: None
     try:
         return "ok", read_csv_log(path)
     except LogFormatError as exc:
-        return "refused", str(exc)
+        return "refused", str(exc).replace(str(path), "LOG")
     finally:
-        csv_log.bulk_columns = real
+        csv_log.plain_table, csv_log.TYPED_MIN_CHARS = real
 
 
 def _same(text: str) -> None:
     with tempfile.TemporaryDirectory() as d:
-        fast, slow = _read(text, True, Path(d)), _read(text, False, Path(d))
-    assert fast[0] == slow[0], (fast, slow)
-    if fast[0] == "refused":
-        assert fast[1] == slow[1]
-        return
-    a, b = fast[1], slow[1]
-    pd.testing.assert_frame_equal(a.steps, b.steps, check_exact=True)
-    assert list(a.steps.dtypes) == list(b.steps.dtypes)
+        checked = _read(text, "checked", Path(d))
+        for how in ("typed", "plain"):
+            fast = _read(text, how, Path(d))
+            assert fast[0] == checked[0], (how, fast, checked)
+            if fast[0] == "refused":
+                assert fast[1] == checked[1], how
+                continue
+            a, b = fast[1], checked[1]
+            pd.testing.assert_frame_equal(a.steps, b.steps, check_exact=True)
+            assert list(a.steps.dtypes) == list(b.steps.dtypes)
 
 
 FUZZ = settings(max_examples=120, deadline=None,
@@ -116,15 +123,32 @@ def test_tables_that_are_not_plain_read_the_same(change):
     _same(out)
 
 
-def test_plain_tables_are_bulk_read_and_others_are_not():
+def test_plain_tables_are_split_as_the_checked_parser_splits_them():
+    body = log_to_csv_text(seed_log()).split("\n", 2)[2]
+    for text in (body, body.replace("\n", "\r\n"), body.rstrip("\n"),
+                 body.replace(",a", ", a ", 1), "\ufeff" + body):
+        got, want = plain_table(text, "x.csv", first_line=3), parse_table(text, "x.csv",
+                                                                          first_line=3)
+        assert got is not None
+        assert list(got.cells) == list(want.cells)
+        for name in want.cells:
+            assert got.cells[name].tolist() == want.cells[name].tolist()
+        assert got.lines.tolist() == want.lines.tolist() and got.header_line == 3
+    for text in (body.replace(",a", ',"a"', 1), body.replace("\n", "\n\n", 1),
+                 body.replace("info_tag", "info_x,y"), "\n" + body, body.split("\n")[0]):
+        assert plain_table(text, "x.csv", first_line=3) is None
+    with pytest.raises(LogFormatError, match="more than once"):
+        plain_table(body.replace("info_tag", "info_p"), "x.csv", first_line=3)
+
+
+def test_large_plain_tables_are_read_typed_and_others_are_not():
     kinds = {c.name: c for c in canonical_columns(seed_log().meta)}
     body = log_to_csv_text(seed_log()).split("\n", 2)[2]
-    assert bulk_columns(body, kinds) is not None
-    assert bulk_columns(body.replace("\n", "\r\n"), kinds) is not None
-    assert bulk_columns(body.replace(",a", ',"a"', 1), kinds) is None
-    assert bulk_columns(body.replace("info_tag", "info_x,y"), kinds) is None
+    assert typed_columns(body, kinds) is not None
+    assert typed_columns(body.replace("\n", "\r\n"), kinds) is not None
+    assert typed_columns(body.replace(",a", ',"a"', 1), kinds) is None
+    assert typed_columns(body.replace("info_tag", "info_x,y"), kinds) is None
     # a float column written as whole numbers is read again as text: 1 and 1.0 differ
-    cols = bulk_columns(body.replace(",0.1,", ",1.0,"), kinds)[1]
+    cols = typed_columns(body.replace(",0.1,", ",1.0,"), kinds)[1]
     assert cols["info_p"].dtype == np.float64
-    ints = bulk_columns(body, kinds)[1]["info_count"]
-    assert ints.dtype == np.int64
+    assert typed_columns(body, kinds)[1]["info_count"].dtype == np.int64

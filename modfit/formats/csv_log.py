@@ -19,8 +19,9 @@ import numpy as np
 
 from modfit.errors import LogFormatError
 from modfit.formats.atomic import atomic_write
-from modfit.formats.csv_bulk import bulk_columns
+from modfit.formats.csv_bulk import plain_table
 from modfit.formats.csv_table import parse_table, read_text
+from modfit.formats.csv_typed import typed_columns
 from modfit.formats.info_columns import infer_text
 from modfit.formats.log import BehaviourLog, LogMeta
 from modfit.formats.validate import canonical_columns, is_info
@@ -29,6 +30,9 @@ if TYPE_CHECKING:
     import pandas as pd
 
 MAGIC = "# modfit-log"
+TYPED_MIN_CHARS = 2_000_000
+"""A table at least this long (about 13,000 steps of a 17-column log) is read by pandas' C
+parser where it can be (:mod:`modfit.formats.csv_typed`); a shorter one needs no pandas."""
 VERSION = 1
 
 
@@ -106,16 +110,18 @@ def read_csv_log(path: str | os.PathLike) -> BehaviourLog:
     rest = f.read()
     if not rest or rest.isspace():
         raise LogFormatError(path, "expected a CSV header line after the metadata", row=3)
-    bulk = bulk_columns(rest, {c.name: c for c in canonical_columns(meta)})
-    if bulk is not None:
-        columns = bulk[1]
-        lines = np.arange(4, 4 + len(next(iter(columns.values()))), dtype=np.int64)
-        try:
-            return BehaviourLog(columns, meta, path=path, _row_lines=lines, _unit="line",
-                                _header_row=3)
-        except LogFormatError:
-            pass  # the checked parser below names the line and the field, as always
-    table = parse_table(rest, path, first_line=3, what="table of steps")
+    if len(rest) >= TYPED_MIN_CHARS:
+        typed = typed_columns(rest, {c.name: c for c in canonical_columns(meta)})
+        if typed is not None:
+            lines = np.arange(4, 4 + len(next(iter(typed[1].values()))), dtype=np.int64)
+            try:
+                return BehaviourLog(typed[1], meta, path=path, _row_lines=lines, _unit="line",
+                                    _header_row=3)
+            except LogFormatError:
+                pass  # the readers below name the line and the field, as always
+    table = plain_table(rest, path, first_line=3)
+    if table is None:  # quotes, blank lines, ragged rows: the checked parser, row by row
+        table = parse_table(rest, path, first_line=3, what="table of steps")
     columns = {name: infer_text(cells) if is_info(name) else cells
                for name, cells in table.cells.items()}
     return BehaviourLog(

@@ -48,6 +48,9 @@ def infer_text(cells: Sequence[str | None] | np.ndarray) -> np.ndarray:
     present = [c for c in cells if c is not None]
     if not present:
         return np.full(len(cells), np.nan)
+    fast = _infer_at_once(cells, present)
+    if fast is not None:
+        return fast
     if all(_INT_RE.match(c) for c in present):
         ints = _ints([None if c is None else int(c) for c in cells])
         if ints is not None:
@@ -56,6 +59,40 @@ def infer_text(cells: Sequence[str | None] | np.ndarray) -> np.ndarray:
     if any(v is None for v, c in zip(numbers, cells, strict=True) if c is not None):
         return np.array(cells, dtype=object)
     return _floats(numbers)
+
+
+_INTS_RE = re.compile(r"(?:[+-]?[0-9]+\n)*[+-]?[0-9]+")
+
+
+def _infer_at_once(cells, present: list[str]) -> np.ndarray | None:
+    """:func:`infer_text`'s answer from whole-column operations, or None where they cannot
+    tell (a cell holding a line break, an integer past int64, a text ``nan``): the cell by
+    cell reading then decides."""
+    joined = "\n".join(present)
+    if joined.count("\n") != len(present) - 1:
+        return None
+    miss = np.fromiter((c is None for c in cells), bool, len(cells))
+    if _INTS_RE.fullmatch(joined):
+        try:
+            ints = np.array(present, dtype=object).astype(np.int64)
+        except OverflowError:
+            return None
+        if not miss.any():
+            return ints
+        data = np.zeros(len(cells), dtype=np.int64)
+        data[~miss] = ints
+        return np.ma.MaskedArray(data, mask=miss)
+    if "_" in joined or not joined.isascii():
+        return None
+    try:
+        nums = np.array(present, dtype=object).astype(np.float64)
+    except ValueError:
+        return np.array(cells, dtype=object)  # a cell that is no number: the column is text
+    if np.isnan(nums).any():
+        return None
+    out = np.full(len(cells), np.nan)
+    out[~miss] = nums
+    return out
 
 
 def infer_json(values: Sequence[Any]) -> np.ndarray:

@@ -7,9 +7,12 @@ Its own module so that the model (:mod:`modfit.models.expert`) and its likelihoo
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 @dataclass
