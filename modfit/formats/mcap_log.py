@@ -16,16 +16,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import struct
-import zlib
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from mcap.decoder import DecoderFactory
-from mcap.exceptions import EndOfFile
-from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, Metadata, Schema
-from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
+from mcap.records import Channel, Header, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
 from modfit.common import modfit_version
@@ -33,10 +29,15 @@ from modfit.errors import LogFormatError
 from modfit.formats.atomic import atomic_write
 from modfit.formats.info_columns import infer_json
 from modfit.formats.log import BehaviourLog, LogMeta
+from modfit.formats.mcap_scan import MAGIC, ScanEnd, _Damage, scan_mcap
 from modfit.formats.validate import canonical_columns, is_info
 
 if TYPE_CHECKING:
     import pandas as pd
+
+# the scan lives in mcap_scan; foreign recordings import it from here
+__all__ = ["MAGIC", "JsonDecoderFactory", "ScanEnd", "_Damage", "read_mcap_log", "scan_mcap",
+           "write_mcap_log"]
 
 PROFILE = "modfit"
 METADATA_NAME = "modfit"
@@ -45,7 +46,6 @@ EPISODES_TOPIC = "/episodes"
 STEP_SCHEMA = "modfit.Step"
 EPISODE_SCHEMA = "modfit.Episode"
 CHUNK_SIZE = 64 * 1024
-MAGIC = b"\x89MCAP0\r\n"
 STEP_UNIT = "/steps message"
 
 
@@ -185,126 +185,6 @@ def write_mcap_log(log: BehaviourLog, path: str | os.PathLike, *, episodes: bool
 
 
 # --------------------------------------------------------------------------- reading
-class _Damage(Exception):
-    """The file stops parsing at ``offset``: ``what`` says how (raised inside the reader only)."""
-
-    def __init__(self, what: str, offset: int, chunk: int | None = None, content: bool = False):
-        super().__init__(what)
-        self.what = what
-        self.offset = offset
-        self.chunk = chunk
-        self.content = content  # the records parse (CRCs match) but a message is wrong
-
-    def where(self) -> str:
-        chunk = "" if self.chunk is None else f"chunk {self.chunk}, "
-        return f"{chunk}byte offset {self.offset}"
-
-
-def _describe(exc: BaseException) -> str:
-    if isinstance(exc, CRCValidationError):
-        crc = f"CRC mismatch (expected {exc.expected:#010x}, computed {exc.actual:#010x})"
-        if isinstance(exc.record, DataEnd):
-            return f"data section {crc}: a byte before this offset was changed"
-        return crc
-    if isinstance(exc, (EndOfFile, struct.error)):
-        return "a record runs past the end of the file"
-    text = " ".join(str(exc).split())[:160]
-    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
-
-
-class _McapScan:
-    """The records of an MCAP file in order, with the chunk and byte offset of each."""
-
-    def __init__(self, f, size: int):
-        self.f = f
-        self.reader = StreamReader(
-            f, emit_chunks=True, validate_crcs=True, record_size_limit=max(size, 1)
-        )
-        self.chunk = -1
-
-    def __iter__(self):
-        records = iter(self.reader.records)
-        while True:
-            offset = max(self.f.tell(), len(MAGIC))
-            try:
-                record = next(records)
-            except StopIteration:
-                return
-            except Exception as exc:  # any parse failure is damage at this offset
-                raise _Damage(_describe(exc), offset) from exc
-            if isinstance(record, Chunk):
-                self.chunk += 1
-                try:
-                    inner = breakup_chunk(record, validate_crc=True)
-                except Exception as exc:
-                    raise _Damage(_describe(exc), offset, self.chunk) from exc
-                for r in inner:
-                    yield r, offset, self.chunk
-            else:
-                yield record, offset, None
-
-
-@dataclasses.dataclass(frozen=True)
-class ScanEnd:
-    """How a scan of an MCAP file (:func:`scan_mcap`) ended."""
-
-    size: int
-    ends_with_magic: bool  # the file has its full length
-    footer: bool  # the footer record was reached
-    damage: _Damage | None  # where the records stopped parsing, or a message was wrong
-
-    @property
-    def truncated(self) -> bool:
-        return self.damage is not None or not self.footer
-
-    @property
-    def corrupted(self) -> bool:
-        """Cut short although the file has its full length, or a message is wrong: damage that
-        ``allow_truncated`` does not excuse."""
-        return self.truncated and (self.ends_with_magic
-                                   or (self.damage is not None and self.damage.content))
-
-    def where_why(self) -> tuple[str, str]:
-        """Where the records stop and why (``(byte offset, "no footer record")`` if nothing
-        was damaged)."""
-        if self.damage is None:
-            return f"byte offset {self.size}", "no footer record"
-        return self.damage.where(), self.damage.what
-
-
-def scan_mcap(path: str, visit: Callable[[Any, int, int | None], None]) -> ScanEnd:
-    """Hand every record of the MCAP file ``path`` but the footer to ``visit(record, offset,
-    chunk)`` in file order, until the file ends, is cut or stops parsing.
-
-    The magic bytes are checked first (not MCAP: :class:`~modfit.errors.LogFormatError`), and
-    the summary against the footer where the file has its full length. ``visit`` may raise
-    :class:`_Damage` (a message that is wrong) to end the scan there.
-    """
-    size = os.path.getsize(path)
-    footer = False
-    damage: _Damage | None = None
-    with open(path, "rb") as f:
-        head = f.read(len(MAGIC))
-        if head != MAGIC:
-            raise LogFormatError(
-                path, f"not an MCAP file: expected the MCAP magic bytes, found {head[:8]!r}"
-            )
-        f.seek(max(size - len(MAGIC), 0))
-        ends_with_magic = size >= 2 * len(MAGIC) and f.read(len(MAGIC)) == MAGIC
-        f.seek(0)
-        try:
-            for record, offset, chunk in _McapScan(f, size):
-                if isinstance(record, Footer):
-                    footer = True
-                    if ends_with_magic:
-                        _check_summary(f, record, offset, size)
-                else:
-                    visit(record, offset, chunk)
-        except _Damage as exc:
-            damage = exc
-    return ScanEnd(size, ends_with_magic, footer, damage)
-
-
 def read_mcap_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> BehaviourLog:
     """Read an MCAP behaviour log.
 
@@ -448,26 +328,6 @@ def _check_json_types(rows: list[dict], meta: LogMeta, path: str) -> None:
                     path, f"expected {expected}, found {json.dumps(value)[:60]}",
                     row=i, field=key, unit=STEP_UNIT,
                 )
-
-
-def _check_summary(f, footer: Footer, footer_offset: int, size: int) -> None:
-    """Raise _Damage if the summary section (indexes, statistics) fails the footer's CRC."""
-    if footer.summary_crc == 0:
-        return
-    start = footer.summary_start or footer_offset
-    end = size - len(MAGIC) - 4  # the CRC covers the footer up to its own crc field
-    if not 0 < start <= end:
-        raise _Damage(f"the footer's summary start {start} lies outside the file", footer_offset)
-    here = f.tell()
-    f.seek(start)
-    crc = zlib.crc32(f.read(end - start))
-    f.seek(here)
-    if crc != footer.summary_crc:
-        raise _Damage(
-            f"summary section (indexes and statistics, from byte {start}): CRC mismatch "
-            f"(expected {footer.summary_crc:#010x}, computed {crc:#010x})",
-            start,
-        )
 
 
 @dataclasses.dataclass(frozen=True)
