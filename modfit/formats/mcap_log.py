@@ -210,8 +210,61 @@ def read_mcap_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> 
         last complete step message), corrupted (a CRC mismatch or a record
         that does not parse, naming the chunk and byte offset), or whose
         steps break the schema (naming the ``/steps`` message index).
+
+    Notes
+    -----
+    A whole, plain file is read in bulk (:mod:`modfit.formats.mcap_bulk`,
+    where pyarrow is installed); any other file, and any file whose steps a
+    check refuses, is read again message by message, so that the refusal is
+    the same.
     """
     path = os.fspath(path)
+    bulk = _read_bulk(path)
+    if bulk is not None:
+        return bulk
+    return _read_checked(path, allow_truncated)
+
+
+def _meta_fields(meta_raw: dict[str, str], path: str) -> tuple[LogMeta, Any, Any]:
+    """The metadata record's LogMeta, its ``columns`` and its ``n_steps``."""
+    try:
+        fields = {k: json.loads(v) for k, v in meta_raw.items()}
+    except json.JSONDecodeError as exc:
+        raise LogFormatError(path, f"metadata record {METADATA_NAME!r}: not JSON ({exc})") from None
+    columns = fields.pop("columns", None)
+    n_steps = fields.pop("n_steps", None)
+    return LogMeta.from_json_dict(fields, path=path), columns, n_steps
+
+
+def _read_bulk(path: str) -> BehaviourLog | None:
+    """The log read in bulk, or None where the checked reader must read it (or refuse it)."""
+    from modfit.formats.json_columns import NotBulk
+    from modfit.formats.mcap_bulk import read_steps
+
+    def kinds(meta_raw: dict[str, str]) -> dict[str, str]:
+        return {c.name: c.kind for c in canonical_columns(_meta_fields(meta_raw, path)[0])}
+
+    found = read_steps(path, profile=PROFILE, metadata_name=METADATA_NAME,
+                       steps_topic=STEPS_TOPIC, kinds=kinds)
+    if found is None or found.meta_raw is None:
+        return None
+    steps = found.steps
+    try:
+        meta, columns, n_steps = _meta_fields(found.meta_raw, path)
+        if steps.n == 0 or (isinstance(n_steps, int) and n_steps != steps.n):
+            return None
+        order = list(columns) if isinstance(columns, list) else []
+        if not all(isinstance(c, str) for c in order):
+            return None
+        kinds = {c.name: c for c in canonical_columns(meta)}
+        typed = steps.columns(list(dict.fromkeys(order)), kinds)
+        return BehaviourLog(typed, meta, path=path, _unit=STEP_UNIT)
+    except (NotBulk, LogFormatError):
+        return None
+
+
+def _read_checked(path: str, allow_truncated: bool) -> BehaviourLog:
+    """The log read message by message, each decoded into a dict (every refusal is made here)."""
     decoder_factory = JsonDecoderFactory()
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
@@ -272,13 +325,7 @@ def read_mcap_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> 
             "a recording of another program is read through a map: --map MAP.toml "
             "(docs/log-format.md, 'Foreign recordings')"
         )
-    try:
-        fields = {k: json.loads(v) for k, v in meta_raw.items()}
-    except json.JSONDecodeError as exc:
-        raise LogFormatError(path, f"metadata record {METADATA_NAME!r}: not JSON ({exc})") from None
-    columns = fields.pop("columns", None)
-    n_steps = fields.pop("n_steps", None)
-    meta = LogMeta.from_json_dict(fields, path=path)
+    meta, columns, n_steps = _meta_fields(meta_raw, path)
     if truncated:
         total = f"{n_steps}" if isinstance(n_steps, int) else "an unknown number"
         last = f"after message {len(rows) - 1}" if rows else "before the first message"

@@ -18,6 +18,7 @@ from collections.abc import Callable
 from typing import Any
 
 from mcap.exceptions import EndOfFile
+from mcap.opcode import Opcode
 from mcap.records import Chunk, DataEnd, Footer
 from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 
@@ -53,13 +54,35 @@ def _describe(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
+class _IndexSkippingReader(StreamReader):
+    """A ``StreamReader`` that consumes each message index record without parsing its entries.
+
+    It reads exactly the bytes ``MessageIndex.read`` reads (the channel id, the
+    entries' length, then whole 16-byte entries until that length is covered),
+    so the data section's CRC and every later record are the same; the record
+    itself is not handed on. ``StreamReader`` parses an index entry by entry in
+    Python, which took as long as the rest of a bulk read.
+    """
+
+    def _read_record(self, opcode: int, length: int):
+        if opcode != Opcode.MESSAGE_INDEX:
+            return super()._read_record(opcode, length)
+        head = self._stream.read(6)
+        _, entries = struct.unpack("<HI", head)
+        size = -(-entries // 16) * 16
+        if size and len(self._stream.read(size)) != size:
+            raise EndOfFile()
+        return None
+
+
 class _McapScan:
     """The records of an MCAP file in order, with the chunk and byte offset of each."""
 
     def __init__(self, f, size: int, raw_chunks: bool = False):
         self.f = f
         self.raw_chunks = raw_chunks
-        self.reader = StreamReader(
+        reader = _IndexSkippingReader if raw_chunks else StreamReader
+        self.reader = reader(
             f, emit_chunks=True, validate_crcs=True, record_size_limit=max(size, 1)
         )
         self.chunk = -1
@@ -134,8 +157,9 @@ def scan_mcap(path: str, visit: Callable[[Any, int, int | None], None], *,
         Called with each record, its byte offset and its chunk's number (None outside chunks).
     raw_chunks : bool, default False
         Hand each chunk record to ``visit`` as it is (neither decompressed nor CRC-checked)
-        instead of the records inside it (the bulk reader, :mod:`modfit.formats.mcap_bulk`,
-        splits chunks itself).
+        instead of the records inside it, and hand on no message index records (their bytes
+        are read and CRC-checked, their entries not parsed): the bulk reader,
+        :mod:`modfit.formats.mcap_bulk`, splits chunks itself.
 
     Returns
     -------
