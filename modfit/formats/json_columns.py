@@ -163,6 +163,8 @@ class JsonColumns:
         import pyarrow.types as pt
 
         t = arr.type
+        if arr.null_count == n:  # no message holds it (a column of the explicit schema)
+            return _Part("null", n)
         if pt.is_int64(t):
             if arr.null_count:
                 missing = arr.is_null().to_numpy(zero_copy_only=False)
@@ -171,7 +173,8 @@ class JsonColumns:
         if pt.is_float64(t):
             values = arr.to_numpy(zero_copy_only=False)  # NaN where missing
             with np.errstate(invalid="ignore"):
-                if ((values == 0) & np.signbit(values)).any() or (np.abs(values) >= _EXACT).any():
+                big = (np.abs(values) >= _EXACT) & ~np.isinf(values)
+                if big.any() or ((values == 0) & np.signbit(values)).any():
                     raise NotBulk  # "-0" or a big integer would be an int in Python
             return _Part("float", n, values)
         if pt.is_string(t):
@@ -199,7 +202,9 @@ class JsonColumns:
         kinds : dict
             The log's canonical columns by name; other names must be ``info_`` columns.
         """
-        if set(self.parts) - set(order):
+        held = {name for name, parts in self.parts.items()
+                if any(p.kind != "null" for p in parts)}
+        if held - set(order):
             raise NotBulk
         out = {}
         for name in order:
