@@ -61,7 +61,7 @@ def arrow_json():
     return pj
 
 
-def _screen(joined: bytes) -> None:
+def _screen(joined: bytes | bytearray) -> None:
     """Raise NotBulk unless pyarrow reads the newline-joined objects as Python would."""
     if b"\\" in joined or b"null" in joined:
         raise NotBulk
@@ -74,6 +74,16 @@ def _screen(joined: bytes) -> None:
             joined.decode("utf-8")
         except UnicodeDecodeError:
             raise NotBulk from None
+
+
+def _narrow(values: np.ndarray) -> np.ndarray:
+    """Integers in the narrowest signed dtype that holds them (to keep memory small)."""
+    if values.size:
+        lo, hi = values.min(), values.max()
+        for dtype in (np.int8, np.int16, np.int32):
+            if np.iinfo(dtype).min <= lo and hi <= np.iinfo(dtype).max:
+                return values.astype(dtype)
+    return values
 
 
 class _Part:
@@ -108,16 +118,15 @@ class JsonColumns:
         """
         self.kinds = dict(kinds)
 
-    def add(self, messages: list[bytes]) -> None:
-        """Decode a batch of messages (each one JSON object, as bytes) and keep its columns."""
-        if not messages:
+    def add(self, joined: bytes | bytearray, n: int) -> None:
+        """Decode a batch of ``n`` messages (JSON objects, each followed by a newline) and keep
+        its columns."""
+        if not n:
             return
-        joined = b"\n".join(messages)
         _screen(joined)
         table = self._read(joined)
-        if table.num_rows != len(messages):
+        if table.num_rows != n:
             raise NotBulk
-        n = len(messages)
         for name in table.column_names:
             part = self._part(name, table.column(name).combine_chunks(), n)
             if name not in self.parts:
@@ -130,12 +139,12 @@ class JsonColumns:
                 parts.append(_Part("null", n))
         self.n += n
 
-    def _read(self, joined: bytes):
+    def _read(self, joined: bytes | bytearray):
         """The batch as a pyarrow table: the canonical columns read as their kinds, the others
         as the batch before typed them (or as pyarrow infers them, if that fails)."""
         import pyarrow as pa
 
-        read = self.pj.ReadOptions(use_threads=True, block_size=1 << 20)
+        read = self.pj.ReadOptions(use_threads=False, block_size=len(joined) + 1)
         tried = [{**self.learned, **self.kinds}, self.kinds]
         for types in tried if self.learned else tried[1:]:
             try:
@@ -151,7 +160,7 @@ class JsonColumns:
             return table
         raise NotBulk  # the checked reader says why
 
-    def _parse(self, joined: bytes, read, types: dict[str, str]):
+    def _parse(self, joined: bytes | bytearray, read, types: dict[str, str]):
         import pyarrow as pa
 
         arrow = {"int": pa.int64(), "float": pa.float64(), "str": pa.string(), "bool": pa.bool_()}
@@ -168,8 +177,8 @@ class JsonColumns:
         if pt.is_int64(t):
             if arr.null_count:
                 missing = arr.is_null().to_numpy(zero_copy_only=False)
-                return _Part("int", n, arr.fill_null(0).to_numpy(), missing)
-            return _Part("int", n, arr.to_numpy())
+                return _Part("int", n, _narrow(arr.fill_null(0).to_numpy()), missing)
+            return _Part("int", n, _narrow(arr.to_numpy()))
         if pt.is_float64(t):
             values = arr.to_numpy(zero_copy_only=False)  # NaN where missing
             with np.errstate(invalid="ignore"):
@@ -181,8 +190,8 @@ class JsonColumns:
             enc = arr.dictionary_encode()
             memo = self.texts.setdefault(name, {})
             lookup = np.array([memo.setdefault(s, len(memo)) for s in enc.dictionary.to_pylist()]
-                              + [-1], dtype=np.int64)
-            index = enc.indices.fill_null(-1).to_numpy().astype(np.int64)
+                              + [-1], dtype=np.int32)
+            index = enc.indices.fill_null(-1).to_numpy()
             return _Part("str", n, lookup[index])  # -1 picks the last entry: missing
         if pt.is_boolean(t):
             return _Part("bool", n, np.array(arr.to_pylist(), dtype=object))
@@ -207,8 +216,8 @@ class JsonColumns:
         if held - set(order):
             raise NotBulk
         out = {}
-        for name in order:
-            parts = self.parts.get(name) or [_Part("null", self.n)]
+        for name in order:  # each column's parts are let go once it is joined
+            parts = self.parts.pop(name, None) or [_Part("null", self.n)]
             if name in kinds:
                 out[name] = self._canonical(name, parts, kinds[name].kind)
             elif is_info(name):
@@ -219,7 +228,7 @@ class JsonColumns:
 
     def _texts(self, name: str, parts: list[_Part]) -> np.ndarray:
         uniques = np.array([*self.texts.get(name, {}), None], dtype=object)
-        codes = np.concatenate([p.values if p.kind == "str" else np.full(p.n, -1)
+        codes = np.concatenate([p.values if p.kind == "str" else np.full(p.n, -1, np.int32)
                                 for p in parts])
         return uniques[codes]
 
@@ -233,25 +242,29 @@ class JsonColumns:
         if not kinds <= allowed:
             raise NotBulk
         if kind == "int" and all(p.kind == "int" and p.missing is None for p in parts):
-            return np.concatenate([p.values for p in parts])
+            return np.concatenate([p.values for p in parts])  # the checks make them int64
+        if kind == "int":  # some missing: NaN there; float32 holds integers below 2**24
+            small = all(p.kind == "null" or np.abs(p.values).max(initial=0) < 2**24
+                        for p in parts)
+            return self._floats(parts, np.float32 if small else np.float64)
         return self._floats(parts)
 
-    def _floats(self, parts: list[_Part]) -> np.ndarray:
-        """float64, NaN where missing (integers past 2**53 are not bulk-read)."""
+    def _floats(self, parts: list[_Part], dtype=np.float64) -> np.ndarray:
+        """Floats, NaN where missing (integers past 2**53 are not bulk-read)."""
         out = []
         for p in parts:
             if p.kind == "null":
-                out.append(np.full(p.n, np.nan))
+                out.append(np.full(p.n, np.nan, dtype))
             elif p.kind == "int":
-                if (np.abs(p.values) >= _EXACT).any():
+                if (np.abs(p.values.astype(np.int64)) >= _EXACT).any():
                     raise NotBulk
-                values = p.values.astype(np.float64)
+                values = p.values.astype(dtype)
                 if p.missing is not None:
                     values[p.missing] = np.nan
                 out.append(values)
             else:
                 out.append(p.values)
-        return np.concatenate(out)
+        return np.concatenate(out, dtype=dtype)
 
     def _info(self, name: str, parts: list[_Part]) -> np.ndarray:
         """As :func:`modfit.formats.info_columns.infer_json` types the column."""
@@ -262,7 +275,7 @@ class JsonColumns:
             return self._texts(name, parts)
         if kinds == {"int"}:
             values = np.concatenate([p.values if p.kind == "int" else np.zeros(p.n, np.int64)
-                                     for p in parts])
+                                     for p in parts], dtype=np.int64)
             missing = np.concatenate([
                 np.ones(p.n, bool) if p.kind == "null"
                 else np.zeros(p.n, bool) if p.missing is None else p.missing

@@ -39,8 +39,8 @@ from modfit.errors import LogFormatError
 from modfit.formats.json_columns import JsonColumns, NotBulk
 from modfit.formats.mcap_scan import scan_mcap
 
-#: Payload bytes decoded at a time (about 10,000 bimanual steps).
-BATCH_BYTES = 4 << 20
+#: Payload bytes decoded at a time (about 2,500 bimanual steps).
+BATCH_BYTES = 1 << 20
 
 _MESSAGE = 0x05
 _HEAD = struct.Struct("<BQH")  # a record's opcode and length, a message's channel id
@@ -68,8 +68,8 @@ class _Visitor:
         self.steps_topic = steps_topic
         self.meta_raw: dict[str, str] | None = None
         self.channels: dict[int, int] = {}  # id -> 1: /steps as JSON, 0: another topic
-        self.pending: list[bytes] = []
-        self.pending_bytes = 0
+        self.pending = bytearray()  # the payloads to decode, each followed by a newline
+        self.count = 0  # how many
         self.steps = JsonColumns()
 
     def visit(self, record, offset: int, chunk: int | None) -> None:
@@ -101,7 +101,9 @@ class _Visitor:
         if kind:
             if not data or data[0] != _OPEN or data[-1] != _CLOSE:
                 raise NotBulk
-            self.pending.append(data)
+            self.pending += data
+            self.pending += b"\n"
+            self.count += 1
 
     def _chunk(self, record: Chunk) -> None:
         if record.compression == "zstd":
@@ -127,24 +129,21 @@ class _Visitor:
                     self._message(r.channel_id, r.data)
                 elif isinstance(r, Channel):
                     self._channel(r)
-        self.pending_bytes += len(data)
-        if self.pending_bytes >= BATCH_BYTES:
+        if len(self.pending) >= BATCH_BYTES:
             self.flush()
 
     def _split(self, data: bytes) -> bool:
         """Append the chunk's step payloads; False (and nothing appended) if it holds a record
         that is not a message."""
         pending, channels, unpack = self.pending, self.channels, _HEAD.unpack_from
-        before = len(pending)
+        view = memoryview(data)
+        before, count = len(pending), 0
         pos, end = 0, len(data)
         while pos < end:
-            if end - pos < _HEAD_SIZE + 2:
+            if end - pos < _HEAD_SIZE + 2 or data[pos] != _MESSAGE:
                 del pending[before:]
                 return False
-            opcode, length, channel = unpack(data, pos)
-            if opcode != _MESSAGE:
-                del pending[before:]
-                return False
+            _, length, channel = unpack(data, pos)
             start, stop = pos + _HEAD_SIZE + _MESSAGE_HEAD, pos + _HEAD_SIZE + length
             if length <= _MESSAGE_HEAD or stop > end:
                 raise NotBulk
@@ -152,16 +151,19 @@ class _Visitor:
             if kind:
                 if data[start] != _OPEN or data[stop - 1] != _CLOSE:
                     raise NotBulk
-                pending.append(data[start:stop])
+                pending += view[start:stop]
+                pending += b"\n"
+                count += 1
             elif kind is None:
                 raise NotBulk
             pos = stop
+        self.count += count
         return True
 
     def flush(self) -> None:
-        self.steps.add(self.pending)
-        self.pending = []
-        self.pending_bytes = 0
+        self.steps.add(self.pending, self.count)
+        self.pending = bytearray()
+        self.count = 0
 
 
 def read_steps(path: str, *, profile: str, metadata_name: str, steps_topic: str,

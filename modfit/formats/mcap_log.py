@@ -258,6 +258,7 @@ def _read_bulk(path: str) -> BehaviourLog | None:
             return None
         kinds = {c.name: c for c in canonical_columns(meta)}
         typed = steps.columns(list(dict.fromkeys(order)), kinds)
+        del found, steps
         return BehaviourLog(typed, meta, path=path, _unit=STEP_UNIT)
     except (NotBulk, LogFormatError):
         return None
