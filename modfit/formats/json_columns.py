@@ -22,12 +22,16 @@ which refuses or reads it as it always did):
   does not), and valid UTF-8;
 - pyarrow refuses repeated keys, numbers past the double range and a number
   column that turns into text, which Python reads: those batches are not bulk-read;
-- a column pyarrow reads as numbers is given as int64 (every value an integer
-  that fits) or float64. Python reads ``-0`` as the integer 0, pyarrow as -0.0
-  in a column of floats, and integers past 2**53 as ints: a float column with
-  -0.0 or a magnitude past 2**53 is not bulk-read;
-- columns of other types (lists, objects, timestamps pyarrow reads into text
-  that looks like a date; those are read again as text) are not bulk-read.
+- the canonical columns are read as their kinds (:meth:`JsonColumns.expect`:
+  int64, float64 or text), so pyarrow refuses a value of another JSON type, as
+  the checked reader does; other columns are read as the batch before typed
+  them, else as pyarrow infers them;
+- a column read as numbers is int64 (every value an integer that fits) or
+  float64. Python reads ``-0`` as the integer 0, pyarrow as -0.0 in a column of
+  floats, and integers past 2**53 as ints: a float column with -0.0 or a finite
+  magnitude past 2**53 is not bulk-read;
+- columns of other types (lists, objects) are not bulk-read; text that pyarrow
+  would read as a date is read again as text.
 
 :func:`JsonColumns.columns` then types each column as
 :func:`modfit.formats.info_columns.infer_json` would (``info_`` columns) or as

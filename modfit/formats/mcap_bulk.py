@@ -84,7 +84,11 @@ class _Visitor:
                 raise NotBulk
         elif isinstance(record, Metadata) and record.name == self.metadata_name:
             self.meta_raw = dict(record.metadata)
-            self.steps.expect(self.kinds(self.meta_raw))
+            try:
+                kinds = self.kinds(self.meta_raw)
+            except Exception:  # the checked reader says what is wrong, in its own order
+                raise NotBulk from None
+            self.steps.expect(kinds)
 
     def _channel(self, record: Channel) -> None:
         if record.topic != self.steps_topic:
