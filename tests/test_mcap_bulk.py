@@ -248,3 +248,49 @@ def test_infinite_info_values_are_read_in_bulk(tmp_path):
     path = tmp_path / "log.mcap"
     write_raw(path, log, [dumps(r) for r in rows])
     assert check(path)
+
+
+@functools.cache
+def index_ranges() -> tuple[bytes, tuple[tuple[int, int], ...]]:
+    """A written log's bytes and the byte ranges of its message index records."""
+    from mcap.records import MessageIndex
+    from mcap.stream_reader import StreamReader
+
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "log.mcap"
+        modfit.write_log(seeds()[1], path)
+        data = path.read_bytes()
+        ranges, start = [], 8
+        with open(path, "rb") as f:
+            for record in StreamReader(f, emit_chunks=True).records:
+                if isinstance(record, MessageIndex):
+                    ranges.append((start, f.tell()))
+                start = f.tell()
+    return data, tuple(ranges)
+
+
+@settings(FUZZ, max_examples=60)
+@given(which=st.integers(0, 10**6), at=st.integers(0, 10**6), byte=st.integers(0, 255),
+       cut=st.booleans())
+def test_damaged_message_indexes_are_refused_the_same_with_their_entries_unparsed(
+        which, at, byte, cut):
+    import modfit.formats.mcap_scan as mcap_scan
+
+    data, ranges = index_ranges()
+    start, stop = ranges[which % len(ranges)]
+    pos = start + at % (stop - start)
+    raw = data[:pos] if cut else data[:pos] + bytes([byte]) + data[pos + 1:]
+    with tempfile.TemporaryDirectory() as d, pytest.MonkeyPatch.context() as mp:
+        path = Path(d) / "log.mcap"
+        path.write_bytes(raw)
+        for truncated in (False, True):
+            read = functools.partial(mcap_log.read_mcap_log, allow_truncated=truncated)
+            skipped = outcome(read, path)
+            mp.setattr(mcap_scan, "_IndexSkippingReader", mcap_scan.StreamReader)
+            parsed = outcome(read, path)
+            mp.undo()
+            assert skipped[0] == parsed[0], (skipped, parsed)
+            if skipped[0] == "ok":
+                same_log(skipped[1], parsed[1])
+            else:
+                assert skipped[1] == parsed[1]

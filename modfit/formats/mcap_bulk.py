@@ -7,8 +7,9 @@ whole and plain, :func:`read_steps` gets the same steps faster:
 
 - the file's records are read by the same damage-aware scan
   (:func:`modfit.formats.mcap_scan.scan_mcap`, the mcap library's
-  ``StreamReader`` with the data section's and the summary's CRCs checked), but
-  each chunk is handed over whole;
+  ``StreamReader`` with the data section's and the summary's CRCs checked, the
+  message indexes read but not parsed, as the checked reader does), but each
+  chunk is handed over whole;
 - a chunk is decompressed and its CRC checked as the mcap library does, and
   its message records are split here with one ``struct`` call each (a chunk
   holding any other record, such as the schemas and channels at the start of
@@ -192,7 +193,7 @@ def read_steps(path: str, *, profile: str, metadata_name: str, steps_topic: str,
     """
     try:
         visitor = _Visitor(profile, metadata_name, steps_topic, kinds)
-        end = scan_mcap(path, visitor.visit, raw_chunks=True)
+        end = scan_mcap(path, visitor.visit, raw_chunks=True, skip_indexes=True)
         if end.truncated:
             return None
         visitor.flush()

@@ -299,7 +299,7 @@ def _read_checked(path: str, allow_truncated: bool) -> BehaviourLog:
             if msg is not None:
                 rows.append(msg)
 
-    end = scan_mcap(path, visit)
+    end = scan_mcap(path, visit, skip_indexes=True)  # it uses none of their entries
     size, truncated = end.size, end.truncated
     if end.corrupted:
         where, why = end.where_why()

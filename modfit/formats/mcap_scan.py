@@ -54,14 +54,19 @@ def _describe(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
+class SkippedIndex:
+    """A message index record whose entries were not parsed (``skip_indexes``)."""
+
+
 class _IndexSkippingReader(StreamReader):
     """A ``StreamReader`` that consumes each message index record without parsing its entries.
 
     It reads exactly the bytes ``MessageIndex.read`` reads (the channel id, the
     entries' length, then whole 16-byte entries until that length is covered),
-    so the data section's CRC and every later record are the same; the record
-    itself is not handed on. ``StreamReader`` parses an index entry by entry in
-    Python, which took as long as the rest of a bulk read.
+    so the data section's CRC and every later record are the same, and gives a
+    :class:`SkippedIndex` in its place (a record, so that the scan names the byte
+    offset of each record as before). ``StreamReader`` parses an index entry by
+    entry in Python: 0.1 s of CPU per 1e5 steps, four times the rest of the scan.
     """
 
     def _read_record(self, opcode: int, length: int):
@@ -72,16 +77,16 @@ class _IndexSkippingReader(StreamReader):
         size = -(-entries // 16) * 16
         if size and len(self._stream.read(size)) != size:
             raise EndOfFile()
-        return None
+        return SkippedIndex()
 
 
 class _McapScan:
     """The records of an MCAP file in order, with the chunk and byte offset of each."""
 
-    def __init__(self, f, size: int, raw_chunks: bool = False):
+    def __init__(self, f, size: int, raw_chunks: bool = False, skip_indexes: bool = False):
         self.f = f
         self.raw_chunks = raw_chunks
-        reader = _IndexSkippingReader if raw_chunks else StreamReader
+        reader = _IndexSkippingReader if skip_indexes else StreamReader
         self.reader = reader(
             f, emit_chunks=True, validate_crcs=True, record_size_limit=max(size, 1)
         )
@@ -141,7 +146,7 @@ class ScanEnd:
 
 
 def scan_mcap(path: str, visit: Callable[[Any, int, int | None], None], *,
-              raw_chunks: bool = False) -> ScanEnd:
+              raw_chunks: bool = False, skip_indexes: bool = False) -> ScanEnd:
     """Hand every record of the MCAP file ``path`` but the footer to ``visit(record, offset,
     chunk)`` in file order, until the file ends, is cut or stops parsing.
 
@@ -157,9 +162,12 @@ def scan_mcap(path: str, visit: Callable[[Any, int, int | None], None], *,
         Called with each record, its byte offset and its chunk's number (None outside chunks).
     raw_chunks : bool, default False
         Hand each chunk record to ``visit`` as it is (neither decompressed nor CRC-checked)
-        instead of the records inside it, and hand on no message index records (their bytes
-        are read and CRC-checked, their entries not parsed): the bulk reader,
-        :mod:`modfit.formats.mcap_bulk`, splits chunks itself.
+        instead of the records inside it: the bulk reader, :mod:`modfit.formats.mcap_bulk`,
+        splits chunks itself.
+    skip_indexes : bool, default False
+        Hand on a :class:`SkippedIndex` for each message index record: its bytes are read
+        (and counted in the data section's CRC) exactly as the mcap library reads them,
+        its entries not parsed.
 
     Returns
     -------
@@ -179,7 +187,7 @@ def scan_mcap(path: str, visit: Callable[[Any, int, int | None], None], *,
         ends_with_magic = size >= 2 * len(MAGIC) and f.read(len(MAGIC)) == MAGIC
         f.seek(0)
         try:
-            for record, offset, chunk in _McapScan(f, size, raw_chunks):
+            for record, offset, chunk in _McapScan(f, size, raw_chunks, skip_indexes):
                 if isinstance(record, Footer):
                     footer = True
                     if ends_with_magic:
