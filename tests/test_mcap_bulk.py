@@ -294,3 +294,15 @@ def test_damaged_message_indexes_are_refused_the_same_with_their_entries_unparse
                 same_log(skipped[1], parsed[1])
             else:
                 assert skipped[1] == parsed[1]
+
+
+def test_without_pyarrow_every_log_is_read_the_checked_way(tmp_path, monkeypatch):
+    import modfit.formats.json_columns as json_columns
+
+    log = seeds()[1]
+    path = tmp_path / "log.mcap"
+    modfit.write_log(log, path)
+    assert mcap_log._read_bulk(str(path)) is not None
+    monkeypatch.setattr(json_columns, "arrow_json", lambda: None)
+    assert mcap_log._read_bulk(str(path)) is None
+    assert mcap_log.read_mcap_log(path).equals(log)
