@@ -2,7 +2,7 @@
 
 For simulated bimanual logs of about 1e5 and 6e5 steps (``simulate_log('bimanual',
 'bimanual-credit', n_subjects=334 and 2000, seed=0)``, written by ``write_log``), this
-prints, best of a few runs each:
+prints, best of a few runs each (interleaved):
 
 - ``read_mcap_log``: the bulk reader where the file is plain
   (:mod:`modfit.formats.mcap_bulk`);
@@ -102,10 +102,12 @@ def main() -> None:
             del log
             size = Path(path).stat().st_size / 1e6
             print(f"{n} steps, {subjects} subjects, {size:.1f} MB MCAP")
-            times = {}
-            for how in readers:
-                times[how] = best_of(lambda how=how, path=path: read_with(how, path),
-                                     1 if how == "checked" else repeats)
+            times = dict.fromkeys(readers, float("inf"))
+            for r in range(repeats):  # interleaved, so that the machine's load touches all
+                for how in readers:
+                    if how != "checked" or r == 0:
+                        t = best_of(lambda how=how, path=path: read_with(how, path), 1)
+                        times[how] = min(times[how], t)
             for how in readers:
                 t = times[how]
                 print(f"  {how:10s}: {t:7.3f} s  {n / t:10.0f} steps/s  "

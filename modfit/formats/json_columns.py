@@ -80,6 +80,22 @@ def _screen(joined: bytes | bytearray) -> None:
             raise NotBulk from None
 
 
+def _buffer(arr, dtype) -> tuple[np.ndarray, np.ndarray | None]:
+    """A pyarrow array of fixed-width numbers as a numpy view of its buffer, and which values
+    are missing (None if none is); what lies under a missing value is undefined.
+
+    pyarrow's own ``to_numpy`` and ``fill_null`` import pandas, which a fit of an MCAP
+    log does not otherwise load.
+    """
+    n = len(arr)
+    validity, data = arr.buffers()[:2]
+    values = np.frombuffer(data, dtype=dtype, count=n, offset=arr.offset * np.dtype(dtype).itemsize)
+    if not arr.null_count:
+        return values, None
+    bits = np.unpackbits(np.frombuffer(validity, dtype=np.uint8), bitorder="little")
+    return values, bits[arr.offset:arr.offset + n] == 0
+
+
 def _narrow(values: np.ndarray) -> np.ndarray:
     """Integers in the narrowest signed dtype that holds them (to keep memory small)."""
     if values.size:
@@ -179,12 +195,14 @@ class JsonColumns:
         if arr.null_count == n:  # no message holds it (a column of the explicit schema)
             return _Part("null", n)
         if pt.is_int64(t):
-            if arr.null_count:
-                missing = arr.is_null().to_numpy(zero_copy_only=False)
-                return _Part("int", n, _narrow(arr.fill_null(0).to_numpy()), missing)
-            return _Part("int", n, _narrow(arr.to_numpy()))
+            values, missing = _buffer(arr, np.int64)
+            if missing is not None:
+                values = np.where(missing, 0, values)
+            return _Part("int", n, _narrow(values), missing)
         if pt.is_float64(t):
-            values = arr.to_numpy(zero_copy_only=False)  # NaN where missing
+            values, missing = _buffer(arr, np.float64)
+            if missing is not None:
+                values = np.where(missing, np.nan, values)
             with np.errstate(invalid="ignore"):
                 big = (np.abs(values) >= _EXACT) & ~np.isinf(values)
                 if big.any() or ((values == 0) & np.signbit(values)).any():
@@ -195,7 +213,9 @@ class JsonColumns:
             memo = self.texts.setdefault(name, {})
             lookup = np.array([memo.setdefault(s, len(memo)) for s in enc.dictionary.to_pylist()]
                               + [-1], dtype=np.int32)
-            index = enc.indices.fill_null(-1).to_numpy()
+            index, missing = _buffer(enc.indices, np.int32)
+            if missing is not None:
+                index = np.where(missing, -1, index)
             return _Part("str", n, lookup[index])  # -1 picks the last entry: missing
         if pt.is_boolean(t):
             return _Part("bool", n, np.array(arr.to_pylist(), dtype=object))
