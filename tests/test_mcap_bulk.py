@@ -29,6 +29,14 @@ from modfit.formats import BehaviourLog
 
 pytest.importorskip("pyarrow")
 
+
+@pytest.fixture(autouse=True, scope="module")
+def bulk_for_small_files():
+    """read_mcap_log reads these small files in bulk too (it does from BULK_MIN_BYTES on)."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(mcap_log, "BULK_MIN_BYTES", 0)
+        yield
+
 ODD_VALUES = [None, float("nan"), float("inf"), -0.0, 0, -1, 1, 2, 1.0, 1.5, True, False, "1", "x",
               "", "\u00e9t\u00e9", "a\nb", "2020-01-01", 2**53 + 1, 2**62, 2**63, 2**64, -(2**63),
               1e300, 2.5e-320, [1], {"a": 1}]
@@ -305,4 +313,13 @@ def test_without_pyarrow_every_log_is_read_the_checked_way(tmp_path, monkeypatch
     assert mcap_log._read_bulk(str(path)) is not None
     monkeypatch.setattr(json_columns, "arrow_json", lambda: None)
     assert mcap_log._read_bulk(str(path)) is None
+    assert mcap_log.read_mcap_log(path).equals(log)
+
+
+def test_a_small_file_is_read_the_checked_way(tmp_path, monkeypatch):
+    log = seeds()[0]
+    path = tmp_path / "log.mcap"
+    modfit.write_log(log, path)
+    monkeypatch.setattr(mcap_log, "BULK_MIN_BYTES", path.stat().st_size + 1)
+    monkeypatch.setattr(mcap_log, "_read_bulk", lambda p: pytest.fail("read in bulk"))
     assert mcap_log.read_mcap_log(path).equals(log)

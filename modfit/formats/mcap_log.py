@@ -47,6 +47,9 @@ STEP_SCHEMA = "modfit.Step"
 EPISODE_SCHEMA = "modfit.Episode"
 CHUNK_SIZE = 64 * 1024
 STEP_UNIT = "/steps message"
+#: Smaller files are read message by message: pyarrow's first use (about 0.2 s and 60 MB)
+#: costs more than the bulk reader saves on fewer than about 20,000 steps.
+BULK_MIN_BYTES = 2 << 20
 
 
 class JsonDecoderFactory(DecoderFactory):
@@ -213,15 +216,16 @@ def read_mcap_log(path: str | os.PathLike, *, allow_truncated: bool = False) -> 
 
     Notes
     -----
-    A whole, plain file is read in bulk (:mod:`modfit.formats.mcap_bulk`,
-    where pyarrow is installed); any other file, and any file whose steps a
-    check refuses, is read again message by message, so that the refusal is
-    the same.
+    A whole, plain file of at least ``BULK_MIN_BYTES`` is read in bulk
+    (:mod:`modfit.formats.mcap_bulk`, where pyarrow is installed); any other
+    file, and any file whose steps a check refuses, is read message by message,
+    so that the refusal is the same.
     """
     path = os.fspath(path)
-    bulk = _read_bulk(path)
-    if bulk is not None:
-        return bulk
+    if os.path.getsize(path) >= BULK_MIN_BYTES:
+        bulk = _read_bulk(path)
+        if bulk is not None:
+            return bulk
     return _read_checked(path, allow_truncated)
 
 
