@@ -53,6 +53,15 @@ CREDIT_FIXED, CREDIT_VARIANCE, CREDIT_NOISE, CREDIT_ORACLE, CREDIT_KALMAN = 0, 1
 
 
 @njit(cache=True)
+def replay_state(M, S, A, kalman_n):
+    """The arrays a replay of ``M`` modules learns in (``Q, R, P [M, S, A]``, the Kalman
+    covariance ``C``, the pending states and actions, and a work row of ``A``), unset."""
+    return (np.empty((M, S, A)), np.empty((M, S, A)), np.empty((M, S, A)),
+            np.empty((kalman_n, kalman_n)), np.empty(M, dtype=np.int64),
+            np.empty(M, dtype=np.int64), np.empty(A))
+
+
+@njit(cache=True)
 def init_state(Q, R, P, C, pend_s, pend_a, hp, credit):
     """Set every table to its initial value (in place)."""
     Q[:] = hp[HP_Q0]
@@ -407,13 +416,7 @@ def replay_loglik(
     step's action log-probability is written to ``logp_out`` and summed.
     """
     T, M = active.shape
-    Q = np.empty((M, S, A))
-    R = np.empty((M, S, A))
-    P = np.empty((M, S, A))
-    C = np.empty((kalman_n, kalman_n))
-    pend_s = np.empty(M, dtype=np.int64)
-    pend_a = np.empty(M, dtype=np.int64)
-    work = np.empty(A)
+    Q, R, P, C, pend_s, pend_a, work = replay_state(M, S, A, kalman_n)
     init_state(Q, R, P, C, pend_s, pend_a, hp, credit)
     total = 0.0
     for t in range(T):

@@ -101,9 +101,10 @@ def make_dims(credit: int, shared: bool, terminal: bool, reset_each: bool, n_row
 
 @njit(cache=True, nogil=True, inline="always")
 def settings_from(theta, layout, base):
-    """The agent's settings (``HP_*`` order, then ``GAMMA``) at ``theta``."""
-    hp = np.empty(N_SETTINGS)
-    for j in range(N_SETTINGS):
+    """The settings at ``theta``: ``theta[layout[j]]``, or ``base[j]`` where ``layout[j]`` is
+    -1 (the agent's ``HP_*`` order, then ``GAMMA``; a bandit variant's ``S_*`` order)."""
+    hp = np.empty(layout.shape[0])
+    for j in range(layout.shape[0]):
         hp[j] = theta[layout[j]] if layout[j] >= 0 else base[j]
     return hp
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from modfit.agent.config import HP_TAU
-from modfit.kernels.agent import _row_learn, init_state
+from modfit.kernels.agent import _row_learn, init_state, replay_state
 from modfit.kernels.jit import njit
 
 
@@ -83,13 +83,7 @@ def replay_choice_probs(
     ``logp_out``. The probabilities at step ``t`` depend on steps ``< t`` only.
     """
     T, M = active.shape
-    Q = np.empty((M, S, A))
-    R = np.empty((M, S, A))
-    P = np.empty((M, S, A))
-    C = np.empty((kalman_n, kalman_n))
-    pend_s = np.empty(M, dtype=np.int64)
-    pend_a = np.empty(M, dtype=np.int64)
-    work = np.empty(A)
+    Q, R, P, C, pend_s, pend_a, work = replay_state(M, S, A, kalman_n)
     init_state(Q, R, P, C, pend_s, pend_a, hp, credit)
     for t in range(T):
         if t > 0 and reset_each and episode[t] != episode[t - 1]:

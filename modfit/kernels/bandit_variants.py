@@ -57,7 +57,7 @@ import math
 
 import numpy as np
 
-from modfit.kernels.agent_grad import D_A, D_NACT, D_RESET, D_ROWS, FIRST
+from modfit.kernels.agent_grad import D_A, D_NACT, D_RESET, D_ROWS, FIRST, settings_from
 from modfit.kernels.jit import njit
 
 #: Positions of the options in ``settings`` (and in ``layout`` / ``base``).
@@ -65,15 +65,6 @@ S_ALPHA_POS, S_ALPHA_NEG, S_TAU, S_PHI, S_KAPPA, S_EPS, S_Q0, S_ETA = range(8)
 N_SETTINGS = 8
 #: Option names in ``settings`` order.
 SETTING_NAMES = ("alpha_pos", "alpha_neg", "tau", "phi", "kappa", "eps", "q0", "eta")
-
-
-@njit(cache=True, nogil=True, inline="always")
-def settings_from(theta, layout, base):
-    """The options (``S_*`` order) at ``theta``: ``theta[layout[j]]``, or ``base[j]`` if -1."""
-    s = np.empty(N_SETTINGS)
-    for j in range(N_SETTINGS):
-        s[j] = theta[layout[j]] if layout[j] >= 0 else base[j]
-    return s
 
 
 @njit(cache=True, nogil=True, inline="always")
