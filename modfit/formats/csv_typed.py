@@ -35,25 +35,12 @@ import io
 
 import numpy as np
 
+from modfit.formats.csv_bulk import _lines_of_equal_width
 from modfit.formats.info_columns import infer_text
 from modfit.formats.validate import Column, is_info
 
 _NOT_PLAIN = (b'"', b" ", b"\t")  # a blank line has no commas: _lines_of_equal_width refuses it
 _EXACT = 2.0**53
-
-
-def _lines_of_equal_width(raw: bytes, n_cells: int) -> int | None:
-    """The number of lines of ``raw`` if every one holds ``n_cells - 1`` commas (so none is
-    blank), else None."""
-    data = np.frombuffer(raw, dtype=np.uint8)
-    ends = np.flatnonzero(data == 10)
-    if data.size and data[-1] != 10:
-        ends = np.r_[ends, data.size]
-    commas = np.flatnonzero(data == 44)
-    per_line = np.diff(np.r_[0, np.searchsorted(commas, ends)])
-    if per_line.size == 0 or (per_line != n_cells - 1).any():
-        return None
-    return int(per_line.size)
 
 
 def _text(series) -> np.ndarray:
