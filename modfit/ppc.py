@@ -287,6 +287,8 @@ def posterior_predictive(
         "obs_episode": ("obs", np.concatenate(episode).astype(np.int64)),
         "obs_step": ("obs", np.concatenate(step).astype(np.int64)),
     }
+    y_dims: tuple[str, ...]
+    p_dims: tuple[str, ...]
     if n_ch == 1:
         y_dims, p_dims = ("chain", "draw", "obs"), ("chain", "draw", "obs", "option")
         y, p, y_obs = y[..., 0], p[..., 0, :], y_obs[:, 0]

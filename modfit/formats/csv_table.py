@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import io
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -188,7 +189,7 @@ def _check_header(header: list[str], path: str, line: int) -> None:
             )
 
 
-def _text_column(cells: tuple[str, ...]) -> np.ndarray:
+def _text_column(cells: Sequence[str]) -> np.ndarray:
     out = np.array(cells, dtype=object)
     out[out == ""] = None
     return out

@@ -260,8 +260,8 @@ def _read_bulk(path: str) -> BehaviourLog | None:
         order = list(columns) if isinstance(columns, list) else []
         if not all(isinstance(c, str) for c in order):
             return None
-        kinds = {c.name: c for c in canonical_columns(meta)}
-        typed = steps.columns(list(dict.fromkeys(order)), kinds)
+        by_name = {c.name: c for c in canonical_columns(meta)}
+        typed = steps.columns(list(dict.fromkeys(order)), by_name)
         del found, steps
         return BehaviourLog(typed, meta, path=path, _unit=STEP_UNIT)
     except (NotBulk, LogFormatError):

@@ -11,6 +11,7 @@ exact gradient makes MLE, MAP, hierarchical EM and NUTS work alike.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -211,7 +212,8 @@ class BanditVariant:
         values = {p.name: p.default for p in self.parameters()}
         for name in ("alpha", "alpha_pos", "alpha_neg", "tau"):
             if name in values:
-                values[name] = task_defaults.get(name.split("_")[0], values[name])
+                default = task_defaults.get(name.split("_")[0], values[name])
+                values[name] = float(cast(float, default))
         return {**values, **{k: float(v) for k, v in params.items()}}
 
     def simulate(self, task, values: dict, n_episodes: int, seed) -> Trajectory:

@@ -74,27 +74,29 @@ class ReferenceAgent:
         self.pending: list[tuple[int, int] | None] = [None] * self.M
 
     # eq. 10 -----------------------------------------------------------------
-    def action_probabilities(self, states, active) -> list[list[float]]:
-        """Per active module (separate) or once (shared): softmax probabilities."""
+    def action_utilities(self, states, active) -> list[list[float]]:
+        """Per active module (separate) or once (shared): the softmax's utilities ``Q / tau``."""
         tau = self.num["tau"]
         if self.shared:
             mods = [i for i in range(self.M) if active[i]]
             n = self.n_actions[mods[0]]
-            utility = [sum(self.Q[i][states[i], a] for i in mods) / tau for a in range(n)]
-            return [_softmax(utility)]
-        return [
-            _softmax([self.Q[i][states[i], a] / tau for a in range(self.n_actions[i])])
-            for i in range(self.M)
-            if active[i]
-        ]
+            return [[sum(self.Q[i][states[i], a] for i in mods) / tau for a in range(n)]]
+        return [[self.Q[i][states[i], a] / tau for a in range(self.n_actions[i])]
+                for i in range(self.M) if active[i]]
+
+    def action_probabilities(self, states, active) -> list[list[float]]:
+        """Per active module (separate) or once (shared): softmax probabilities."""
+        return [_softmax(u) for u in self.action_utilities(states, active)]
 
     def logprob(self, states, actions, active) -> float:
-        probs = self.action_probabilities(states, active)
+        """The actions' log-probability, as ``u - log sum exp u`` (no log of an underflowed
+        probability)."""
+        logp = [_log_softmax(u) for u in self.action_utilities(states, active)]
         if self.shared:
             first = next(i for i in range(self.M) if active[i])
-            return dual.log(probs[0][actions[first]])
+            return logp[0][actions[first]]
         mods = [i for i in range(self.M) if active[i]]
-        return sum(dual.log(p[actions[i]]) for p, i in zip(probs, mods, strict=True))
+        return sum(lp[actions[i]] for lp, i in zip(logp, mods, strict=True))
 
     def act(self, states, active, rng) -> tuple[np.ndarray, float]:
         """Sample the action(s): one ``rng.random()`` per softmax, as the kernel."""
@@ -247,6 +249,12 @@ def _softmax(u: list) -> list:
     e = [dual.exp(x - top) for x in u]
     z = sum(e)
     return [x / z for x in e]
+
+
+def _log_softmax(u: list) -> list:
+    top = max(u)
+    lse = top + dual.log(sum(dual.exp(x - top) for x in u))
+    return [x - lse for x in u]
 
 
 def _draw(p: list[float], u: float) -> int:

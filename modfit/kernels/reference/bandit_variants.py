@@ -10,6 +10,7 @@ gradient, differentiated by the rules of arithmetic).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 from modfit.kernels.reference import dual
 
@@ -73,7 +74,7 @@ def reference_loglik_grad(options: Mapping[str, float], wrt: Sequence[str], n_ar
     A name in ``wrt`` may be ``alpha``: one learning rate for ``alpha_pos`` and
     ``alpha_neg`` together.
     """
-    opts = dict(options)
+    opts: dict[str, Any] = dict(options)
     if "alpha" in opts:
         opts["alpha_pos"] = opts["alpha_neg"] = opts.pop("alpha")
     for k, name in enumerate(wrt):

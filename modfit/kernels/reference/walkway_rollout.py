@@ -23,14 +23,21 @@ def _after_turns(centre: float, angle_deg: float, turns_deg, step: float, radius
     return np.maximum(np.sqrt(np.maximum(d2, 0.0)) - radius, 0.0)
 
 
+def _point(p) -> tuple[float, float]:
+    return float(p[0]), float(p[1])
+
+
+def _points(a) -> list[tuple[float, float]]:
+    return [_point(p) for p in np.asarray(a, dtype=float).reshape(-1, 2)]
+
+
 def rollout_reference(walker, scene, start, heading0: float, speed: float,
                       n_steps: int, uniforms, greedy: bool, stop=None, stop_radius: float = 0.0):
     """Plain-Python reference of :func:`rollout_kernel` (same arguments, same returns + xy)."""
     from scipy.special import softmax
 
-    targets = [tuple(map(float, p)) for p in np.asarray(scene.targets, float).reshape(-1, 2)]
-    obstacles = [tuple(map(float, p)) for p in np.asarray(scene.obstacles, float).reshape(-1, 2)]
-    waypoints = [tuple(map(float, p)) for p in np.asarray(scene.waypoints, float).reshape(-1, 2)]
+    targets, obstacles, waypoints = (_points(scene.targets), _points(scene.obstacles),
+                                     _points(scene.waypoints))
     t_alive = np.ones(len(scene.targets), dtype=bool)
     o_alive = np.ones(len(scene.obstacles), dtype=bool)
     pos = np.array(start, dtype=float)
@@ -43,7 +50,7 @@ def rollout_reference(walker, scene, start, heading0: float, speed: float,
         D = np.full((len(walker.kinds), len(walker.turns_deg)), np.nan)
         for m, kind in enumerate(walker.kinds):
             if kind == PATH:
-                _, _, d, a = nearest_path(tuple(pos), heading, waypoints, walker.half_width,
+                _, _, d, a = nearest_path(_point(pos), heading, waypoints, walker.half_width,
                                           walker.lookahead)
                 centre = math.hypot(max(d + walker.half_width, 0.0), walker.lookahead)
                 D[m] = _after_turns(centre, a, walker.turns_deg, walker.feature_step, 0.0)
@@ -51,7 +58,7 @@ def rollout_reference(walker, scene, start, heading0: float, speed: float,
             objs, alive, r = ((obstacles, o_alive, walker.obstacle_radius)
                               if kind == OBSTACLE else
                               (targets, t_alive, walker.target_radius))
-            k, d, a = nearest_object(tuple(pos), heading, objs, list(alive), r)
+            k, d, a = nearest_object(_point(pos), heading, objs, list(alive), r)
             if k >= 0:
                 D[m] = _after_turns(max(d + r, 0.0), a, walker.turns_deg, walker.feature_step,
                                     r)
@@ -66,12 +73,12 @@ def rollout_reference(walker, scene, start, heading0: float, speed: float,
         heading += walker.turns_deg[choice]
         new = pos + speed * np.array([math.cos(math.radians(heading)),
                                       math.sin(math.radians(heading))])
-        hit = np.array(segment_hits(tuple(pos), tuple(new), targets, list(t_alive),
-                                    walker.target_radius), dtype=bool)
+        hit = np.asarray(segment_hits(_point(pos), _point(new), targets, list(t_alive),
+                                      walker.target_radius), dtype=np.bool_)
         n_t += int(hit.sum())
         t_alive &= ~hit
-        hit = np.array(segment_hits(tuple(pos), tuple(new), obstacles, list(o_alive),
-                                    walker.obstacle_radius), dtype=bool)
+        hit = np.asarray(segment_hits(_point(pos), _point(new), obstacles, list(o_alive),
+                                      walker.obstacle_radius), dtype=np.bool_)
         n_o += int(hit.sum())
         o_alive &= ~hit
         pos = new
