@@ -76,28 +76,41 @@ def init_state(Q, R, P, C, pend_s, pend_a, hp, credit):
 
 
 @njit(cache=True, inline="always")
+def shared_utilities(Q, states, active, t, n_actions, tau, work):
+    """Row ``t``'s utilities with a shared action space, ``sum_active Q[i, s_i, a] / tau``,
+    into ``work[:n]``; returns the first active module (-1 if none: ``work`` is untouched)."""
+    M = active.shape[1]
+    first = -1
+    for i in range(M):
+        if active[t, i]:
+            first = i
+            break
+    if first < 0:
+        return first
+    n = n_actions[first]
+    for a in range(n):
+        work[a] = 0.0
+    for i in range(M):
+        if active[t, i]:
+            s = states[t, i]
+            for a in range(n):
+                work[a] += Q[i, s, a]
+    for a in range(n):
+        work[a] /= tau
+    return first
+
+
+@njit(cache=True, inline="always")
 def _row_logprob(Q, states, actions, active, t, n_actions, tau, shared, work):
     """Log-probability of row ``t``'s action(s), eq. 10 (``work``: scratch of size A)."""
     M = active.shape[1]
     if shared:
-        first = -1
-        for i in range(M):
-            if active[t, i]:
-                first = i
-                break
+        first = shared_utilities(Q, states, active, t, n_actions, tau, work)
         if first < 0:
             return 0.0
         n = n_actions[first]
-        for a in range(n):
-            work[a] = 0.0
-        for i in range(M):
-            if active[t, i]:
-                s = states[t, i]
-                for a in range(n):
-                    work[a] += Q[i, s, a]
         top = -np.inf
         for a in range(n):
-            work[a] /= tau
             if work[a] > top:
                 top = work[a]
         z = 0.0

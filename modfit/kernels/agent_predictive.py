@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from modfit.agent.config import HP_TAU
-from modfit.kernels.agent import _row_learn, init_state, replay_state
+from modfit.kernels.agent import _row_learn, init_state, replay_state, shared_utilities
 from modfit.kernels.jit import njit
 
 
@@ -43,24 +43,9 @@ def _row_probs(Q, states, active, t, n_actions, tau, shared, work, probs_out):
     M = active.shape[1]
     probs_out[t, :, :] = np.nan
     if shared:
-        first = -1
-        for i in range(M):
-            if active[t, i]:
-                first = i
-                break
-        if first < 0:
-            return
-        n = n_actions[first]
-        for a in range(n):
-            work[a] = 0.0
-        for i in range(M):
-            if active[t, i]:
-                s = states[t, i]
-                for a in range(n):
-                    work[a] += Q[i, s, a]
-        for a in range(n):
-            work[a] /= tau
-        _softmax_into(work, n, probs_out[t, 0])
+        first = shared_utilities(Q, states, active, t, n_actions, tau, work)
+        if first >= 0:
+            _softmax_into(work, n_actions[first], probs_out[t, 0])
         return
     for i in range(M):
         if active[t, i]:
