@@ -369,7 +369,9 @@ def recording_trial_names(trials: Mapping) -> dict[str, WalkwayTrial]:
     """``{SUBJECT_TRIAL_TASK: trial}`` of trials read from recordings
     (:func:`~modfit.formats.recording_log.read_recording_trials`): the names the
     ``.data`` files have, since several trials can share one recording file."""
-    return {f"{t.subject}_{t.trial}_{t.task}": t for t in trials.values()}
+    from modfit.formats.log_trials import trial_name
+
+    return {trial_name(t): t for t in trials.values()}
 
 
 def predict_routes(
